@@ -1,0 +1,68 @@
+"""The one settings class of the web service (environment prefix ``REFBIKE_``, plus ``DATABASE_URL``).
+
+There are no secrets to default: sessions and API tokens are random server-side tokens, so the
+service holds no signing key, and no account exists until ``refbike users create`` (or the demo
+mode of ``refbike serve``) makes one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import AliasChoices, Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings", "default_sqlite_url"]
+
+
+def default_sqlite_url(data_dir: Path | str = "data") -> str:
+    """The embedded database: a SQLite file in the data folder."""
+    return f"sqlite:///{Path(data_dir).resolve() / 'refbike.db'}"
+
+
+class Settings(BaseSettings):
+    """Configuration of the RefBike web service.
+
+    Every field can be set from the environment as ``REFBIKE_<FIELD>``; the database URL also
+    from the conventional ``DATABASE_URL``.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="REFBIKE_", extra="ignore")
+
+    data_dir: Path = Path("data")
+    database_url: str | None = Field(
+        default=None, validation_alias=AliasChoices("DATABASE_URL", "REFBIKE_DATABASE_URL", "database_url")
+    )
+    #: mark cookies Secure (set it behind HTTPS)
+    cookie_secure: bool = False
+    session_hours: float = Field(default=12.0, gt=0)
+    #: failed logins allowed per user name (and per client address) within the window
+    login_max_failures: int = Field(default=5, ge=1)
+    login_window_seconds: float = Field(default=300.0, gt=0)
+    #: argon2id cost (the defaults are argon2-cffi's RFC 9106 "low memory" profile)
+    argon2_time_cost: int = Field(default=3, ge=1)
+    argon2_memory_kib: int = Field(default=65536, ge=8)
+    #: run background jobs in this process (threads polling the jobs table); off when a
+    #: separate worker (``python -m refbike.service.jobs``) does them
+    jobs_in_process: bool = True
+    jobs_threads: int = Field(default=1, ge=1, le=16)
+    jobs_poll_seconds: float = Field(default=0.5, gt=0)
+    max_upload_bytes: int = Field(default=64 * 1024 * 1024, gt=0)
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+    @field_validator("database_url")
+    @classmethod
+    def _normalise_url(cls, value: str | None) -> str | None:
+        if not value:
+            return None
+        # "postgres://" and "postgresql://" (as Heroku-style hosts give them) use psycopg 3 here
+        for prefix in ("postgres://", "postgresql://"):
+            if value.startswith(prefix):
+                return "postgresql+psycopg://" + value[len(prefix):]
+        return value
+
+    @property
+    def sqlalchemy_url(self) -> str:
+        """The database URL in use: ``DATABASE_URL`` or the embedded SQLite file."""
+        return self.database_url or default_sqlite_url(self.data_dir)
