@@ -1,0 +1,5 @@
+import sys
+
+from refbike.cli import main
+
+sys.exit(main())
