@@ -1,0 +1,148 @@
+"""Reader for the steer-by-wire bicycle's Teensy logs.
+
+Format (domain brief section 4): one header line naming the columns, then one row per 100 Hz loop,
+comma separated, 5 decimals, no time column. Two layouts exist: the current 13 columns
+(:data:`~refbike.trials.recording.TEENSY_COLUMNS`) and the older 11 columns without the IMU
+accelerations. The first field (``sil_command``) may be empty in rows logged before the SIL
+controller ran; it then reads as 0.0.
+
+Files are read in chunks of whole lines, so memory stays near the size of the final arrays.
+A bad file raises :class:`~refbike.trials.errors.RecordingError` naming the line and column and
+returns nothing: arrays are only assembled after the last line passed every check.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+from typing import BinaryIO, Iterator, Sequence
+
+import numpy as np
+
+from ._numeric_block import check_ranges, parse_block
+from .errors import RecordingError
+from .recording import TEENSY_COLUMNS, TEENSY_COLUMNS_11, Recording, TrialMetadata
+
+__all__ = ["read_teensy_log", "parse_teensy_header", "iter_line_blocks", "DEFAULT_SAMPLE_RATE_HZ"]
+
+DEFAULT_SAMPLE_RATE_HZ = 100.0
+_CHUNK_BYTES = 4 << 20
+_MAX_HEADER_BYTES = 4096
+
+
+def parse_teensy_header(line: bytes, source: str) -> tuple[str, ...]:
+    """Validate a Teensy header line and return its column names.
+
+    Raises
+    ------
+    RecordingError
+        If the header is not text, names an unknown or duplicate column, or misses columns.
+    """
+    try:
+        text = line.decode("ascii").strip()
+    except UnicodeDecodeError:
+        raise RecordingError(source, "header is not text (binary file?)", 1) from None
+    if not text:
+        raise RecordingError(source, "empty header line; expected the Teensy column names", 1)
+    names = tuple(n.strip() for n in text.split(","))
+    known = set(TEENSY_COLUMNS)
+    for col, name in enumerate(names, start=1):
+        if name not in known:
+            raise RecordingError(source, f"unknown column {name!r} (expected {', '.join(TEENSY_COLUMNS)})", 1, col)
+        if names.index(name) != col - 1:
+            raise RecordingError(source, f"column {name!r} appears twice", 1, col)
+    if set(names) != set(TEENSY_COLUMNS) and set(names) != set(TEENSY_COLUMNS_11):
+        missing = [c for c in TEENSY_COLUMNS_11 if c not in names] or [c for c in TEENSY_COLUMNS if c not in names]
+        raise RecordingError(source, f"missing column(s) {', '.join(missing)}: a Teensy log has the 13 columns "
+                             "of the domain brief or the older 11 (without x/y_acceleration)", 1)
+    return names
+
+
+def iter_line_blocks(stream: BinaryIO, chunk_bytes: int = _CHUNK_BYTES) -> Iterator[tuple[bytes, int]]:
+    """Yield ``(block, n_lines_before)`` of whole lines read from ``stream`` in chunks."""
+    carry = b""
+    lines_before = 0
+    while True:
+        chunk = stream.read(chunk_bytes)
+        if not chunk:
+            break
+        data = carry + chunk
+        cut = data.rfind(b"\n")
+        if cut < 0:
+            carry = data
+            continue
+        block, carry = data[: cut + 1], data[cut + 1:]
+        yield block, lines_before
+        lines_before += block.count(b"\n")
+    if carry:
+        yield carry, lines_before
+
+
+def _open(source: str | os.PathLike[str] | bytes | BinaryIO) -> tuple[BinaryIO, str, bool]:
+    if isinstance(source, (bytes, bytearray)):
+        return io.BytesIO(bytes(source)), "<bytes>", True
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        try:
+            return open(path, "rb"), str(path), True
+        except OSError as exc:
+            raise RecordingError(str(path), f"cannot be read: {exc.strerror or exc}") from None
+    return source, getattr(source, "name", "<stream>"), False
+
+
+def read_columns(stream: BinaryIO, names: Sequence[str], first_line: int, source: str, *,
+                 allow_empty_first: bool, chunk_bytes: int = _CHUNK_BYTES) -> np.ndarray:
+    """Read the numeric body after the header; shape (n_rows, len(names)). All-or-nothing."""
+    parts: list[np.ndarray] = []
+    for block, before in iter_line_blocks(stream, chunk_bytes):
+        values = parse_block(block, first_line + before, names, allow_empty_first=allow_empty_first, source=source)
+        check_ranges(values, names, first_line + before, source)
+        parts.append(values)
+    if not parts or sum(p.shape[0] for p in parts) == 0:
+        raise RecordingError(source, "no data rows after the header (empty or truncated file)", first_line)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def read_teensy_log(source: str | os.PathLike[str] | bytes | BinaryIO, *,
+                    sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, metadata: TrialMetadata | None = None,
+                    chunk_bytes: int = _CHUNK_BYTES) -> Recording:
+    """Read a Teensy log.
+
+    Parameters
+    ----------
+    source : path, bytes or binary stream
+        The log (e.g. an upload's bytes).
+    sample_rate_hz : float
+        Loop rate, Hz (the log has no time column).
+    metadata : TrialMetadata, optional
+        Kind/controller/speed (from a manifest, the file name or an upload form).
+    chunk_bytes : int
+        Read size; memory beyond the result is about twice this.
+
+    Returns
+    -------
+    Recording
+        Columns in SI units; ``time_s`` is None (uniform sampling).
+
+    Raises
+    ------
+    RecordingError
+        Truncated, binary or non-numeric file, wrong or missing columns, NaN or impossible values;
+        the message names the line and column.
+    """
+    stream, name, owned = _open(source)
+    try:
+        header = stream.readline(_MAX_HEADER_BYTES)
+        if not header:
+            raise RecordingError(name, "empty file")
+        if not header.endswith(b"\n") and len(header) >= _MAX_HEADER_BYTES:
+            raise RecordingError(name, "first line is not a Teensy header (too long or binary)", 1)
+        names = parse_teensy_header(header, name)
+        values = read_columns(stream, names, 2, name, allow_empty_first=True, chunk_bytes=chunk_bytes)
+    finally:
+        if owned:
+            stream.close()
+    columns = {n: values[:, i] for i, n in enumerate(names)}
+    return Recording(columns=columns, sample_rate_hz=float(sample_rate_hz), metadata=metadata or TrialMetadata(),
+                     name=Path(name).name)
