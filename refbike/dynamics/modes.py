@@ -202,6 +202,21 @@ def _find_crossings(system: System, speeds: NDArray[np.float64], modes: dict[str
     return sorted(found, key=lambda c: c["speed"])
 
 
+_MAX_TRACK_STEP = 0.05  # m/s
+
+
+def _tracking_grid(speeds: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """A grid containing ``speeds`` with steps of at most _MAX_TRACK_STEP, and their indices."""
+    if speeds.size < 2 or np.max(np.diff(speeds)) <= _MAX_TRACK_STEP:
+        return speeds, np.arange(speeds.size)
+    pieces = [speeds[:1]]
+    for a, b in zip(speeds[:-1], speeds[1:]):
+        k = int(np.ceil((b - a) / _MAX_TRACK_STEP))
+        pieces.append(np.linspace(a, b, k + 1)[1:])
+    dense = np.concatenate(pieces)
+    return dense, np.searchsorted(dense, speeds)
+
+
 def eigen_sweep(system: System | ParameterSet | BenchmarkMatrices, speeds: ArrayLike, critical_speeds: bool = True) -> EigenSweep:
     """Eigenvalues of a system over a speed grid, tracked and labelled.
 
@@ -226,10 +241,14 @@ def eigen_sweep(system: System | ParameterSet | BenchmarkMatrices, speeds: Array
         raise ValueError("speeds: at least one speed is needed")
     if speeds.size > 1 and np.any(np.diff(speeds) <= 0):
         raise ValueError("speeds: must be strictly increasing")
-    tracks = track_eigenvalues(np.linalg.eigvals(system(speeds)))
+    # tracking needs small steps: track on a refined grid and report the requested speeds
+    dense, keep = _tracking_grid(speeds)
+    tracks = track_eigenvalues(np.linalg.eigvals(system(dense)))
     labels = _label_tracks(tracks)
-    modes = _mode_values(tracks, labels)
-    crossings = _find_crossings(system, speeds, modes) if critical_speeds and speeds.size > 1 else []
+    dense_modes = _mode_values(tracks, labels)
+    crossings = _find_crossings(system, dense, dense_modes) if critical_speeds and speeds.size > 1 else []
+    tracks = tracks[keep]
+    modes = {name: values[keep] for name, values in dense_modes.items()}
     weave_speed = next((c["speed"] for c in crossings if c["mode"] == "weave" and c["direction"] == "stabilising"), None)
     capsize_speed = next((c["speed"] for c in crossings if c["mode"] == "capsize" and c["direction"] == "destabilising"), None)
     return EigenSweep(speeds, tracks, labels, modes, weave_speed, capsize_speed, crossings)
