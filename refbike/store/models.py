@@ -187,6 +187,7 @@ class DesignRevision(Base):
     restored_from: Mapped[int | None]
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
+    plant_revision: Mapped[BicycleRevision] = relationship(lazy="joined")
 
 
 class GainTable(Base):
@@ -203,6 +204,7 @@ class GainTable(Base):
     notes: Mapped[str] = mapped_column(Text, default="")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
+    design_revision: Mapped[DesignRevision | None] = relationship(lazy="joined")
 
 
 class Device(Base):
@@ -288,6 +290,7 @@ class Analysis(Base):
     trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id"), index=True)
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
     params: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    job: Mapped[Job | None] = relationship(lazy="joined")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
 
@@ -298,5 +301,7 @@ class DiagnosisRun(Base):
     design_revision_id: Mapped[int | None] = mapped_column(ForeignKey("design_revisions.id"))
     trial_ids: Mapped[list[Any]]
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
+    job: Mapped[Job | None] = relationship(lazy="joined")
+    design_revision: Mapped[DesignRevision | None] = relationship(lazy="joined")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))

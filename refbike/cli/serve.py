@@ -1,0 +1,74 @@
+"""``refbike serve``: migrate the database, optionally load demo data, run the web service."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from typing import Any
+
+__all__ = ["register", "run", "start_extra_processes"]
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("serve", help="run the web service (embedded SQLite by default)",
+                              description="Run the RefBike web service. The database is DATABASE_URL, or a SQLite file in "
+                                          "the data folder. Migrations run first (alembic upgrade head).")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    p.add_argument("--workers", type=int, default=1, help="uvicorn worker processes (default 1)")
+    p.add_argument("--data-dir", default=None, help="data folder of the embedded database (default ./data or REFBIKE_DATA_DIR)")
+    p.add_argument("--demo", action="store_true", help="load demo data and create the demo admin with a one-time password")
+    p.add_argument("--no-migrate", action="store_true", help="do not run alembic upgrade head first")
+    p.add_argument("--json", action="store_true", help="(accepted for uniformity; serve prints a log)")
+    p.set_defaults(func=run)
+
+
+def start_extra_processes(settings: Any, args: argparse.Namespace) -> list[subprocess.Popen]:
+    """Hook: processes to run beside the service in demo mode (e.g. the simulated bike). None yet.
+
+    Return started :class:`subprocess.Popen` objects; ``run`` terminates them when the service stops.
+    """
+    return []
+
+
+def run(args: argparse.Namespace) -> dict | None:
+    import uvicorn
+
+    from refbike.service.db import make_engine, make_sessionmaker
+    from refbike.service.demo import ensure_demo_admin, load_demo_data
+    from refbike.service.migrate import upgrade
+    from refbike.service.settings import Settings
+
+    if args.data_dir:
+        os.environ["REFBIKE_DATA_DIR"] = os.path.abspath(args.data_dir)
+    settings = Settings()
+    # the worker processes build their settings from the environment: pin the folder they use
+    os.environ["REFBIKE_DATA_DIR"] = str(settings.data_dir.resolve())
+    url = settings.sqlalchemy_url
+    if not args.no_migrate:
+        upgrade(url)
+    if args.demo:
+        engine = make_engine(url)
+        with make_sessionmaker(engine)() as db:
+            ids = load_demo_data(db)
+            name, password = ensure_demo_admin(db, settings)
+        engine.dispose()
+        print(f"RefBike demo: bicycles {ids['benchmark_bicycle']} (benchmark) and {ids['thesis_bicycle']} (thesis), "
+              f"design {ids['thesis_design']}", file=sys.stderr)
+        print(f"RefBike demo admin: user {name!r}, password {password!r} (shown once; a new one each demo start)",
+              file=sys.stderr, flush=True)
+    extras = start_extra_processes(settings, args) if args.demo else []
+    try:
+        uvicorn.run("refbike.service.app:create_app_from_env", factory=True, host=args.host, port=args.port,
+                    workers=args.workers, log_level=settings.log_level)
+    finally:
+        for proc in extras:
+            proc.terminate()
+        for proc in extras:
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    return None

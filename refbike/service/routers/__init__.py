@@ -1,0 +1,6 @@
+"""One router per resource."""
+
+from refbike.service.routers import auth, bicycles, designs, devices, gain_tables, jobs, trials, users
+
+ROUTERS = [auth.router, users.router, bicycles.router, designs.router, gain_tables.router, devices.router,
+           trials.router, jobs.router]

@@ -1,0 +1,94 @@
+"""Bicycles and their parameter sets as immutable revisions: history, diff, restore, eigenvalues."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Query
+from fastapi.responses import PlainTextResponse
+from sqlalchemy import select
+
+from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parameter_set_from_dict
+from refbike.service.compute import eigen_doc, parse_document, parse_speeds
+from refbike.service.deps import DesignerUser, Reader, SessionDep
+from refbike.service.problems import Problem
+from refbike.service.schemas import BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, Restore, RevisionSave
+from refbike.service.serializers import bicycle_out, bicycle_revision_out
+from refbike.store import repositories as repo
+from refbike.store.models import Bicycle
+
+router = APIRouter(prefix="/bicycles", tags=["bicycles"])
+
+SPEEDS_HELP = "START:STOP:N (m/s) or a comma-separated list"
+_CONFLICT = {409: {"description": "Based on an outdated version; `current` holds the current revision"}}
+
+
+@router.get("", response_model=list[BicycleOut], summary="List bicycles")
+def list_bicycles(_: Reader, db: SessionDep) -> list[dict]:
+    return [bicycle_out(b) for b in db.scalars(select(Bicycle).order_by(Bicycle.id))]
+
+
+@router.post("", response_model=BicycleOut, status_code=201, summary="Add a bicycle (its first revision)")
+def create_bicycle(body: BicycleIn, user: DesignerUser, db: SessionDep) -> dict:
+    if (body.document is None) == (body.benchmark_txt is None):
+        raise Problem(422, "Invalid request", "give exactly one of document and benchmark_txt", "document")
+    if body.document is not None:
+        _, doc = parse_document(body.document.model_dump())
+    else:
+        doc = parameter_set_from_benchmark_txt(body.benchmark_txt, name=body.name or "imported bicycle").to_dict()
+    rev = repo.add_bicycle(db, doc, user.id, body.message)
+    return bicycle_out(repo.get_bicycle(db, rev.bicycle_id), rev)
+
+
+@router.get("/{bicycle_id}", response_model=BicycleOut, summary="A bicycle with its current revision")
+def get_bicycle(bicycle_id: int, _: Reader, db: SessionDep) -> dict:
+    rev = repo.bicycle_revision(db, bicycle_id)
+    return bicycle_out(repo.get_bicycle(db, bicycle_id), rev)
+
+
+@router.put("/{bicycle_id}", response_model=BicycleRevisionOut, summary="Save an edit as a new revision",
+            responses=_CONFLICT)
+def save_bicycle(bicycle_id: int, body: RevisionSave, user: DesignerUser, db: SessionDep) -> dict:
+    _, doc = parse_document(body.document.model_dump())
+    rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, doc, user.id, body.message)
+    return bicycle_revision_out(rev)
+
+
+@router.get("/{bicycle_id}/revisions", response_model=list[BicycleRevisionOut], summary="History, oldest first")
+def list_revisions(bicycle_id: int, _: Reader, db: SessionDep) -> list[dict]:
+    return [bicycle_revision_out(r) for r in repo.bicycle_revisions(db, bicycle_id)]
+
+
+@router.get("/{bicycle_id}/revisions/{version}", response_model=BicycleRevisionOut, summary="One revision")
+def get_revision(bicycle_id: int, version: int, _: Reader, db: SessionDep) -> dict:
+    return bicycle_revision_out(repo.bicycle_revision(db, bicycle_id, version))
+
+
+@router.get("/{bicycle_id}/revisions/{version}/benchmark.txt", response_class=PlainTextResponse,
+            summary="One revision as BicycleParameters' Benchmark.txt")
+def get_revision_txt(bicycle_id: int, version: int, _: Reader, db: SessionDep) -> PlainTextResponse:
+    rev = repo.bicycle_revision(db, bicycle_id, version)
+    return PlainTextResponse(parameter_set_from_dict(rev.document).to_benchmark_txt())
+
+
+@router.get("/{bicycle_id}/diff", summary="What changed between two revisions")
+def diff(bicycle_id: int, _: Reader, db: SessionDep,
+         from_version: int = Query(alias="from", ge=1), to_version: int | None = Query(default=None, alias="to", ge=1)) -> dict:
+    a = repo.bicycle_revision(db, bicycle_id, from_version)
+    b = repo.bicycle_revision(db, bicycle_id, to_version)
+    return {"bicycle_id": bicycle_id, "from": a.version, "to": b.version, "changes": repo.document_diff(a.document, b.document)}
+
+
+@router.post("/{bicycle_id}/restore", response_model=BicycleRevisionOut, status_code=201,
+             summary="Bring an old revision back as a new revision", responses=_CONFLICT)
+def restore(bicycle_id: int, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
+    old = repo.bicycle_revision(db, bicycle_id, body.version)
+    message = body.message or f"restored version {old.version}"
+    rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, dict(old.document), user.id, message, restored_from=old.version)
+    return bicycle_revision_out(rev)
+
+
+@router.get("/{bicycle_id}/eigenvalues", response_model=EigenOut, summary="Open-loop eigenvalues over speed (contract: refbike eig)")
+def eigenvalues(bicycle_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+                version: int | None = Query(default=None, ge=1)) -> dict:
+    rev = repo.bicycle_revision(db, bicycle_id, version)
+    grid = parse_speeds(speeds)
+    return eigen_doc(parameter_set_from_dict(rev.document), grid)

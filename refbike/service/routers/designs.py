@@ -1,0 +1,95 @@
+"""Reference designs tied to a plant revision, solved on save; revisions, restore, eigenvalues."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Query
+from sqlalchemy import select
+
+from refbike.dynamics.parameters import parameter_set_from_dict
+from refbike.service.compute import design_reference_system, eigen_doc, parse_speeds, solve_design
+from refbike.service.deps import DesignerUser, Reader, SessionDep
+from refbike.service.routers.bicycles import SPEEDS_HELP
+from refbike.service.schemas import DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, Restore
+from refbike.service.serializers import design_out, design_revision_out
+from refbike.store import repositories as repo
+from refbike.store.models import Design, DesignRevision
+
+router = APIRouter(prefix="/designs", tags=["designs"])
+_CONFLICT = {409: {"description": "Based on an outdated version; `current` holds the current revision"}}
+
+
+def _solved_fields(db: Any, bicycle_id: int, plant_version: int | None, changes: dict, dependent: list, solve_at: Any,
+                   message: str) -> dict[str, Any]:
+    plant_rev = repo.bicycle_revision(db, bicycle_id, plant_version)
+    plant = parameter_set_from_dict(plant_rev.document)
+    solved = solve_design(plant, dict(changes), list(dependent), solve_at)
+    suggestions = solved.pop("suggestions", None)
+    if suggestions:
+        solved["violations"] = list(solved["violations"]) + [{"suggested_dependent_sets": suggestions}]
+    return {"plant_revision_id": plant_rev.id, "changes": dict(changes), "dependent": list(dependent),
+            "solve_at": solve_at, "message": message, **solved}
+
+
+@router.get("", response_model=list[DesignOut], summary="List reference designs")
+def list_designs(_: Reader, db: SessionDep, bicycle_id: int | None = None) -> list[dict]:
+    query = select(Design).order_by(Design.id)
+    if bicycle_id is not None:
+        query = query.where(Design.bicycle_id == bicycle_id)
+    return [design_out(d) for d in db.scalars(query)]
+
+
+@router.post("", response_model=DesignOut, status_code=201,
+             summary="Create a reference design (solved against the plant revision; an infeasible one is kept with its report)")
+def create_design(body: DesignIn, user: DesignerUser, db: SessionDep) -> dict:
+    fields = _solved_fields(db, body.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
+    rev = repo.add_design(db, body.name, body.bicycle_id, fields, user.id)
+    return design_out(repo.get_design(db, rev.design_id), rev)
+
+
+@router.get("/{design_id}", response_model=DesignOut, summary="A design with its current revision")
+def get_design(design_id: int, _: Reader, db: SessionDep) -> dict:
+    rev = repo.design_revision(db, design_id)
+    return design_out(repo.get_design(db, design_id), rev)
+
+
+@router.put("/{design_id}", response_model=DesignRevisionOut, summary="Save an edit as a new revision", responses=_CONFLICT)
+def save_design(design_id: int, body: DesignSave, user: DesignerUser, db: SessionDep) -> dict:
+    design = repo.get_design(db, design_id)
+    fields = _solved_fields(db, design.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
+    return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id, body.name))
+
+
+@router.get("/{design_id}/revisions", response_model=list[DesignRevisionOut], summary="History, oldest first")
+def list_revisions(design_id: int, _: Reader, db: SessionDep) -> list[dict]:
+    return [design_revision_out(r) for r in repo.design_revisions(db, design_id)]
+
+
+@router.get("/{design_id}/revisions/{version}", response_model=DesignRevisionOut, summary="One revision")
+def get_revision(design_id: int, version: int, _: Reader, db: SessionDep) -> dict:
+    return design_revision_out(repo.design_revision(db, design_id, version))
+
+
+@router.post("/{design_id}/restore", response_model=DesignRevisionOut, status_code=201,
+             summary="Bring an old revision back as a new revision", responses=_CONFLICT)
+def restore(design_id: int, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
+    old = repo.design_revision(db, design_id, body.version)
+    fields = {c: getattr(old, c) for c in ("plant_revision_id", "changes", "dependent", "solve_at", "status", "reference",
+                                           "dependent_values", "residual", "feasible", "violations")}
+    fields.update(message=body.message or f"restored version {old.version}", restored_from=old.version)
+    return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id))
+
+
+def _reference_eigen(db: Any, rev: DesignRevision, speeds: str) -> dict:
+    grid = parse_speeds(speeds)
+    plant = parameter_set_from_dict(rev.plant_revision.document)
+    fields = {"reference": rev.reference, "changes": rev.changes, "dependent": rev.dependent}
+    return eigen_doc(design_reference_system(plant, fields), grid)
+
+
+@router.get("/{design_id}/eigenvalues", response_model=EigenOut,
+            summary="Eigenvalues of the solved reference bicycle over speed (contract: refbike eig)")
+def eigenvalues(design_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+                version: int | None = Query(default=None, ge=1)) -> dict:
+    return _reference_eigen(db, repo.design_revision(db, design_id, version), speeds)

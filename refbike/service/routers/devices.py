@@ -1,0 +1,106 @@
+"""Devices (bikes with their serial URL) and gain-table pushes (who, when, which table, outcome)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from sqlalchemy import select, update
+
+from refbike.service.deps import PusherUser, Reader, SessionDep
+from refbike.service.jobs import submit_job
+from refbike.service.problems import Problem
+from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, PushIn, PushOut
+from refbike.service.serializers import device_out, push_out
+from refbike.store.models import AuditEvent, Device, GainTable, Job, Push
+
+router = APIRouter(tags=["devices"])
+
+
+def _device(db, device_id: int) -> Device:
+    row = db.get(Device, device_id)
+    if row is None:
+        raise Problem(404, "Not found", f"no device {device_id}", "device_id")
+    return row
+
+
+@router.get("/devices", response_model=list[DeviceOut], summary="List devices")
+def list_devices(_: Reader, db: SessionDep) -> list[dict]:
+    return [device_out(d) for d in db.scalars(select(Device).order_by(Device.id))]
+
+
+@router.post("/devices", response_model=DeviceOut, status_code=201, summary="Register a device")
+def create_device(body: DeviceIn, user: PusherUser, db: SessionDep) -> dict:
+    if db.scalar(select(Device.id).where(Device.name == body.name)) is not None:
+        raise Problem(409, "Conflict", f"device name {body.name!r} is taken", "name")
+    row = Device(name=body.name, serial_url=body.serial_url, notes=body.notes, version=1, created_by=user.id)
+    db.add(row)
+    db.commit()
+    return device_out(row)
+
+
+@router.get("/devices/{device_id}", response_model=DeviceOut, summary="One device")
+def get_device(device_id: int, _: Reader, db: SessionDep) -> dict:
+    return device_out(_device(db, device_id))
+
+
+@router.patch("/devices/{device_id}", response_model=DeviceOut, summary="Edit a device (old values kept in the audit log)",
+              responses={409: {"description": "Based on an outdated version; `current` holds the device now"}})
+def patch_device(device_id: int, body: DevicePatch, user: PusherUser, db: SessionDep) -> dict:
+    row = _device(db, device_id)
+    changes = body.model_dump(exclude_unset=True, exclude={"version"})
+    if "name" in changes and db.scalar(select(Device.id).where(Device.name == changes["name"], Device.id != device_id)):
+        raise Problem(409, "Conflict", f"device name {changes['name']!r} is taken", "name")
+    old = {k: getattr(row, k) for k in changes}
+    db.rollback()
+    moved = db.execute(update(Device).where(Device.id == device_id, Device.version == body.version)
+                       .values(version=body.version + 1, **changes)).rowcount
+    if moved != 1:
+        db.rollback()
+        current = _device(db, device_id)
+        raise Problem(409, "Version conflict", f"based on version {body.version}, but the device is at version {current.version}",
+                      "version", current={k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in device_out(current).items()})
+    db.add(AuditEvent(user_id=user.id, action="device_changed", entity="device", entity_id=device_id,
+                      detail={"old": old, "new": changes, "version": body.version + 1}))
+    db.commit()
+    return device_out(_device(db, device_id))
+
+
+@router.post("/devices/{device_id}/pushes", response_model=PushOut, status_code=202,
+             summary="Push a gain table to the device (runs as a background job; poll the push)")
+def create_push(device_id: int, body: PushIn, user: PusherUser, db: SessionDep) -> dict:
+    device = _device(db, device_id)
+    if device.retired:
+        raise Problem(409, "Conflict", f"device {device_id} is retired", "device_id")
+    if db.get(GainTable, body.gain_table_id) is None:
+        raise Problem(422, "Invalid request", f"no gain table {body.gain_table_id}", "gain_table_id")
+    push = Push(device_id=device_id, gain_table_id=body.gain_table_id, user_id=user.id, outcome="pending")
+    db.add(push)
+    db.flush()
+    job = submit_job(db, "push", {"push_id": push.id}, user.id)
+    db.commit()
+    return push_out(push, job.id)
+
+
+def _push_job_id(db, push_id: int) -> int | None:
+    for job in db.scalars(select(Job).where(Job.kind == "push").order_by(Job.id.desc())):
+        if (job.params or {}).get("push_id") == push_id:
+            return job.id
+    return None
+
+
+@router.get("/devices/{device_id}/pushes", response_model=list[PushOut], summary="Pushes to one device, newest first")
+def list_device_pushes(device_id: int, _: Reader, db: SessionDep) -> list[dict]:
+    _device(db, device_id)
+    return [push_out(p) for p in db.scalars(select(Push).where(Push.device_id == device_id).order_by(Push.id.desc()))]
+
+
+@router.get("/pushes", response_model=list[PushOut], summary="Every push, newest first")
+def list_pushes(_: Reader, db: SessionDep) -> list[dict]:
+    return [push_out(p) for p in db.scalars(select(Push).order_by(Push.id.desc()))]
+
+
+@router.get("/pushes/{push_id}", response_model=PushOut, summary="One push")
+def get_push(push_id: int, _: Reader, db: SessionDep) -> dict:
+    push = db.get(Push, push_id)
+    if push is None:
+        raise Problem(404, "Not found", f"no push {push_id}", "push_id")
+    return push_out(push, _push_job_id(db, push_id))

@@ -1,0 +1,93 @@
+"""Immutable gain tables: content hash, speed grid; CSV, JSON and C-header downloads."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Literal
+
+from fastapi import APIRouter, Response
+from sqlalchemy import select
+
+from refbike.service.compute import c_header, csv_text, gain_table_hash
+from refbike.service.deps import DesignerUser, Reader, SessionDep
+from refbike.service.problems import Problem
+from refbike.service.schemas import GainTableIn, GainTableOut
+from refbike.service.serializers import gain_table_out
+from refbike.store import repositories as repo
+from refbike.store.models import GainTable
+
+router = APIRouter(prefix="/gain-tables", tags=["gain tables"])
+
+
+def _validate(body: GainTableIn) -> None:
+    n = len(body.speeds)
+    for name, rows, width in (("F_total", body.F_total, 4), ("G", body.G, 2)):
+        if len(rows) != n:
+            raise Problem(422, "Invalid gain table", f"{name} has {len(rows)} rows for {n} speeds", name)
+        for i, row in enumerate(rows):
+            if len(row) != width:
+                raise Problem(422, "Invalid gain table", f"{name}[{i}] has {len(row)} values, expected {width}", f"{name}.{i}")
+            if not all(math.isfinite(x) for x in row):
+                raise Problem(422, "Invalid gain table", f"{name}[{i}] is not finite", f"{name}.{i}")
+    if not all(math.isfinite(v) for v in body.speeds) or any(b <= a for a, b in zip(body.speeds, body.speeds[1:])):
+        raise Problem(422, "Invalid gain table", "speeds must be finite and strictly increasing", "speeds")
+
+
+@router.get("", response_model=list[GainTableOut], summary="List gain tables")
+def list_tables(_: Reader, db: SessionDep) -> list[dict]:
+    return [gain_table_out(g) for g in db.scalars(select(GainTable).order_by(GainTable.id))]
+
+
+@router.post("", response_model=GainTableOut, status_code=201,
+             summary="Store a gain table as given (the same numbers twice give the stored table back, 200)",
+             responses={200: {"description": "An identical table is already stored", "model": GainTableOut}})
+def create_table(body: GainTableIn, user: DesignerUser, db: SessionDep, response: Response) -> dict:
+    _validate(body)
+    speeds = [float(v) for v in body.speeds]
+    F = [[float(x) for x in row] for row in body.F_total]
+    G = [[float(x) for x in row] for row in body.G]
+    digest = gain_table_hash(speeds, F, G)
+    existing = db.scalar(select(GainTable).where(GainTable.content_hash == digest))
+    if existing is not None:
+        response.status_code = 200
+        return gain_table_out(existing)
+    design_rev_id = None
+    if body.design_id is not None:
+        design_rev_id = repo.design_revision(db, body.design_id, body.design_version).id
+    elif body.design_version is not None:
+        raise Problem(422, "Invalid request", "design_version needs design_id", "design_version")
+    row = GainTable(name=body.name, content_hash=digest, design_revision_id=design_rev_id, speeds=speeds, F_total=F, G=G,
+                    notes=body.notes, created_by=user.id)
+    db.add(row)
+    db.commit()
+    return gain_table_out(db.get(GainTable, row.id))
+
+
+def _table(db, table_id: int) -> GainTable:
+    row = db.get(GainTable, table_id)
+    if row is None:
+        raise Problem(404, "Not found", f"no gain table {table_id}", "table_id")
+    return row
+
+
+@router.get("/{table_id}", response_model=GainTableOut, summary="One gain table")
+def get_table(table_id: int, _: Reader, db: SessionDep) -> dict:
+    return gain_table_out(_table(db, table_id))
+
+
+@router.get("/{table_id}/download/{fmt}", summary="Download as CSV, JSON or a C header",
+            responses={200: {"content": {"text/csv": {}, "application/json": {}, "text/x-c": {}}}})
+def download(table_id: int, fmt: Literal["csv", "json", "h"], _: Reader, db: SessionDep) -> Response:
+    row = _table(db, table_id)
+    stem = f"gain-table-{row.id}-{row.content_hash[:12]}"
+    if fmt == "csv":
+        body, media = csv_text(row.speeds, row.F_total, row.G), "text/csv"
+    elif fmt == "json":
+        body = json.dumps({"name": row.name, "content_hash": row.content_hash, "speeds": row.speeds,
+                           "F_total": row.F_total, "G": row.G}, indent=1)
+        media = "application/json"
+    else:
+        body, media = c_header(row.name, row.content_hash, row.speeds, row.F_total, row.G), "text/x-c"
+    return Response(body, media_type=media, headers={"Content-Disposition": f'attachment; filename="{stem}.{fmt}"',
+                                                     "ETag": f'"{row.content_hash}"'})

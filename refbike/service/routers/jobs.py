@@ -1,0 +1,89 @@
+"""Background jobs (status, progress, cancel) and diagnosis runs."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from sqlalchemy import select, update
+
+from refbike.service.auth import allowed
+from refbike.service.deps import CurrentUser, DesignerUser, Reader, SessionDep, TrialsUser
+from refbike.service.jobs import TERMINAL, submit_job
+from refbike.service.problems import Problem
+from refbike.service.schemas import DiagnosisIn, DiagnosisOut, JobIn, JobOut
+from refbike.service.serializers import diagnosis_out, job_out
+from refbike.store import repositories as repo
+from refbike.store.models import DiagnosisRun, Job, Trial, utcnow
+
+router = APIRouter(tags=["jobs"])
+
+
+def _job(db, job_id: int) -> Job:
+    row = db.get(Job, job_id)
+    if row is None:
+        raise Problem(404, "Not found", f"no job {job_id}", "job_id")
+    return row
+
+
+@router.get("/jobs", response_model=list[JobOut], summary="Jobs, newest first")
+def list_jobs(_: Reader, db: SessionDep, status: str | None = None, limit: int = 100) -> list[dict]:
+    query = select(Job).order_by(Job.id.desc()).limit(max(1, min(limit, 1000)))
+    if status:
+        query = query.where(Job.status == status)
+    return [job_out(j) for j in db.scalars(query)]
+
+
+@router.post("/jobs", response_model=JobOut, status_code=202, summary="Start a study (sensitivity of the modes to each parameter)")
+def create_job(body: JobIn, user: DesignerUser, db: SessionDep) -> dict:
+    repo.bicycle_revision(db, body.params.bicycle_id, body.params.version)
+    job = submit_job(db, body.kind, body.params.model_dump(), user.id)
+    db.commit()
+    return job_out(job)
+
+
+@router.get("/jobs/{job_id}", response_model=JobOut, summary="One job: status, progress, result")
+def get_job(job_id: int, _: Reader, db: SessionDep) -> dict:
+    return job_out(_job(db, job_id))
+
+
+@router.post("/jobs/{job_id}/cancel", response_model=JobOut, summary="Cancel a job (its creator or an admin)")
+def cancel_job(job_id: int, user: CurrentUser, db: SessionDep) -> dict:
+    job = _job(db, job_id)
+    if job.created_by != user.id and not allowed(user.role, "admin"):
+        raise Problem(403, "Forbidden", "only the job's creator or an admin may cancel it")
+    if job.status in TERMINAL:
+        raise Problem(409, "Conflict", f"job {job_id} has already {job.status}", "job_id")
+    db.rollback()
+    # a queued job is cancelled at once; a running one at its next progress report
+    db.execute(update(Job).where(Job.id == job_id, Job.status == "queued")
+               .values(status="cancelled", cancel_requested=True, finished_at=utcnow(), message="cancelled before it started"))
+    db.execute(update(Job).where(Job.id == job_id, Job.status == "running").values(cancel_requested=True))
+    db.commit()
+    return job_out(_job(db, job_id))
+
+
+@router.post("/diagnosis-runs", response_model=DiagnosisOut, status_code=202, summary="Diagnose trials against a design (background job)")
+def create_diagnosis(body: DiagnosisIn, user: TrialsUser, db: SessionDep) -> dict:
+    missing = sorted(set(body.trial_ids) - set(db.scalars(select(Trial.id).where(Trial.id.in_(body.trial_ids)))))
+    if missing:
+        raise Problem(422, "Invalid request", f"no trial {missing[0]}", "trial_ids")
+    rev_id = None
+    if body.design_id is not None:
+        rev_id = repo.design_revision(db, body.design_id, body.design_version).id
+    job = submit_job(db, "diagnosis", {"trial_ids": body.trial_ids, "design_revision_id": rev_id}, user.id)
+    run = DiagnosisRun(design_revision_id=rev_id, trial_ids=list(body.trial_ids), job_id=job.id, created_by=user.id)
+    db.add(run)
+    db.commit()
+    return diagnosis_out(db.get(DiagnosisRun, run.id))
+
+
+@router.get("/diagnosis-runs", response_model=list[DiagnosisOut], summary="Diagnosis runs, newest first")
+def list_diagnoses(_: Reader, db: SessionDep) -> list[dict]:
+    return [diagnosis_out(d) for d in db.scalars(select(DiagnosisRun).order_by(DiagnosisRun.id.desc()))]
+
+
+@router.get("/diagnosis-runs/{run_id}", response_model=DiagnosisOut, summary="One diagnosis run with its job (the report is its result)")
+def get_diagnosis(run_id: int, _: Reader, db: SessionDep) -> dict:
+    row = db.get(DiagnosisRun, run_id)
+    if row is None:
+        raise Problem(404, "Not found", f"no diagnosis run {run_id}", "run_id")
+    return diagnosis_out(row)

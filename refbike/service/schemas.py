@@ -1,0 +1,322 @@
+"""Request and response bodies of the API (pydantic models, so the OpenAPI document describes them)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from refbike.store.models import ROLES
+
+Role = Literal["admin", "designer", "reviewer", "viewer"]
+assert set(Role.__args__) == set(ROLES)  # type: ignore[attr-defined]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# --- accounts -----------------------------------------------------------------------------------
+class LoginIn(Strict):
+    username: str = Field(min_length=1, max_length=64)
+    password: str = Field(min_length=1, max_length=1024)
+
+
+class UserOut(BaseModel):
+    id: int
+    username: str
+    role: Role
+    active: bool
+    created_at: datetime
+
+
+class LoginOut(BaseModel):
+    user: UserOut
+    csrf_token: str = Field(description="send it in X-CSRF-Token on unsafe requests made with the session cookie")
+
+
+class UserIn(Strict):
+    username: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.@-]+$")
+    password: str = Field(min_length=10, max_length=1024)
+    role: Role
+
+
+class UserPatch(Strict):
+    role: Role | None = None
+    active: bool | None = None
+    password: str | None = Field(default=None, min_length=10, max_length=1024)
+
+
+class PasswordChange(Strict):
+    current_password: str = Field(min_length=1, max_length=1024)
+    new_password: str = Field(min_length=10, max_length=1024)
+
+
+class TokenIn(Strict):
+    name: str = Field(default="", max_length=128)
+    days: float | None = Field(default=None, gt=0, le=3650, description="lifetime; none = until revoked")
+
+
+class TokenOut(BaseModel):
+    id: int
+    name: str
+    created_at: datetime
+    expires_at: datetime | None
+    revoked_at: datetime | None
+    token: str | None = Field(default=None, description="shown once, at creation")
+
+
+# --- bicycles -----------------------------------------------------------------------------------
+class ParameterSetDoc(BaseModel):
+    """A parameter set in the contract's JSON format (shared/spec/contracts.md section 1)."""
+
+    name: str = Field(default="", max_length=200)
+    parameters: dict[str, Any]
+    uncertainty: dict[str, Any] | None = None
+    notes: str = Field(default="", max_length=20000)
+
+
+class BicycleIn(Strict):
+    document: ParameterSetDoc | None = None
+    benchmark_txt: str | None = Field(default=None, max_length=100000, description="BicycleParameters' <Name>Benchmark.txt text")
+    name: str | None = Field(default=None, max_length=200, description="name for a benchmark_txt import")
+    message: str = Field(default="", max_length=2000)
+
+
+class RevisionSave(Strict):
+    base_version: int = Field(ge=1, description="the version this edit started from")
+    document: ParameterSetDoc
+    message: str = Field(default="", max_length=2000)
+
+
+class Restore(Strict):
+    version: int = Field(ge=1, description="the version to bring back (as a new revision)")
+    base_version: int = Field(ge=1)
+    message: str = Field(default="", max_length=2000)
+
+
+class BicycleRevisionOut(BaseModel):
+    bicycle_id: int
+    version: int
+    document: dict[str, Any]
+    message: str
+    restored_from: int | None
+    created_at: datetime
+    created_by: int | None
+
+
+class BicycleOut(BaseModel):
+    id: int
+    name: str
+    head_version: int
+    created_at: datetime
+    current: BicycleRevisionOut | None = None
+
+
+# --- designs ------------------------------------------------------------------------------------
+SolveAtIn = float | Literal["each_speed", "all_speeds"]
+
+
+class DesignIn(Strict):
+    name: str = Field(min_length=1, max_length=200)
+    bicycle_id: int
+    plant_version: int | None = Field(default=None, ge=1, description="default: the bicycle's current version")
+    changes: dict[str, float]
+    dependent: list[str] = Field(max_length=26)
+    solve_at: SolveAtIn
+    message: str = Field(default="", max_length=2000)
+
+
+class DesignSave(Strict):
+    base_version: int = Field(ge=1)
+    name: str | None = Field(default=None, min_length=1, max_length=200)
+    plant_version: int | None = Field(default=None, ge=1)
+    changes: dict[str, float]
+    dependent: list[str] = Field(max_length=26)
+    solve_at: SolveAtIn
+    message: str = Field(default="", max_length=2000)
+
+
+class DesignRevisionOut(BaseModel):
+    design_id: int
+    version: int
+    plant_revision: dict[str, int] = Field(description="bicycle_id and version of the plant")
+    changes: dict[str, Any]
+    dependent: list[Any]
+    solve_at: Any
+    status: Literal["solved", "infeasible", "unsolved"]
+    reference: Any = None
+    dependent_values: Any = None
+    residual: float | None
+    feasible: bool | None
+    violations: list[Any]
+    message: str
+    restored_from: int | None
+    created_at: datetime
+    created_by: int | None
+
+
+class DesignOut(BaseModel):
+    id: int
+    name: str
+    bicycle_id: int
+    head_version: int
+    created_at: datetime
+    current: DesignRevisionOut | None = None
+
+
+class EigenOut(BaseModel):
+    speeds: list[float]
+    eigenvalues: list[list[list[float]]] = Field(description="per speed four [re, im] pairs (1/s)")
+    modes: dict[str, list[list[float] | None]]
+    weave_speed: float | None
+    capsize_speed: float | None
+
+
+# --- gain tables, devices, pushes ---------------------------------------------------------------
+class GainTableIn(Strict):
+    name: str = Field(min_length=1, max_length=200)
+    speeds: list[float] = Field(min_length=1, max_length=10000, description="strictly increasing, m/s")
+    F_total: list[list[float]] = Field(description="per speed [f1, f2, f3, f4]")
+    G: list[list[float]] = Field(description="per speed [g1, g2]")
+    design_id: int | None = None
+    design_version: int | None = Field(default=None, ge=1)
+    notes: str = Field(default="", max_length=20000)
+
+
+class GainTableOut(BaseModel):
+    id: int
+    name: str
+    content_hash: str
+    design_revision: dict[str, int] | None
+    speeds: list[float]
+    F_total: list[list[float]]
+    G: list[list[float]]
+    notes: str
+    created_at: datetime
+    created_by: int | None
+
+
+class DeviceIn(Strict):
+    name: str = Field(min_length=1, max_length=200)
+    serial_url: str = Field(min_length=1, max_length=500, description="pyserial URL: /dev/ttyACM0, socket://host:port, loop://")
+    notes: str = Field(default="", max_length=20000)
+
+
+class DevicePatch(Strict):
+    version: int = Field(ge=1, description="the version this edit started from")
+    name: str | None = Field(default=None, min_length=1, max_length=200)
+    serial_url: str | None = Field(default=None, min_length=1, max_length=500)
+    notes: str | None = Field(default=None, max_length=20000)
+    retired: bool | None = None
+
+
+class DeviceOut(BaseModel):
+    id: int
+    name: str
+    serial_url: str
+    notes: str
+    version: int
+    retired: bool
+    created_at: datetime
+
+
+class PushIn(Strict):
+    gain_table_id: int
+
+
+class PushOut(BaseModel):
+    id: int
+    device_id: int
+    gain_table_id: int
+    user_id: int | None
+    created_at: datetime
+    finished_at: datetime | None
+    outcome: Literal["pending", "succeeded", "failed", "not_sent"]
+    detail: str
+    job_id: int | None = None
+
+
+# --- trials, analyses, diagnosis, jobs ----------------------------------------------------------
+class TrialOut(BaseModel):
+    id: int
+    filename: str
+    sha256: str
+    size: int
+    kind: str | None
+    controller: str | None
+    speed_mps: float | None
+    frequency_hz: float | None
+    meta: dict[str, Any]
+    review_status: str
+    created_at: datetime
+    created_by: int | None
+
+
+class ReviewIn(Strict):
+    status: Literal["accepted", "rejected", "needs_work"]
+    comment: str = Field(default="", max_length=20000)
+
+
+class ReviewOut(BaseModel):
+    id: int
+    trial_id: int
+    status: str
+    comment: str
+    created_at: datetime
+    created_by: int | None
+
+
+class JobOut(BaseModel):
+    id: int
+    kind: str
+    params: dict[str, Any]
+    status: Literal["queued", "running", "succeeded", "failed", "cancelled"]
+    progress: float
+    message: str
+    cancel_requested: bool
+    result: Any = None
+    error: Any = None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    created_by: int | None
+
+
+class AnalysisIn(Strict):
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class AnalysisOut(BaseModel):
+    id: int
+    trial_id: int
+    params: dict[str, Any]
+    created_at: datetime
+    job: JobOut | None
+
+
+class DiagnosisIn(Strict):
+    trial_ids: list[int] = Field(min_length=1, max_length=1000)
+    design_id: int | None = None
+    design_version: int | None = Field(default=None, ge=1)
+
+
+class DiagnosisOut(BaseModel):
+    id: int
+    trial_ids: list[int]
+    design_revision: dict[str, int] | None
+    created_at: datetime
+    job: JobOut | None
+
+
+class SensitivityParams(Strict):
+    bicycle_id: int
+    version: int | None = Field(default=None, ge=1)
+    speeds: list[float] = Field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0], min_length=1, max_length=200)
+    relative_step: float = Field(default=1e-3, gt=0, le=0.1)
+
+
+class JobIn(Strict):
+    kind: Literal["sensitivity"]
+    params: SensitivityParams
