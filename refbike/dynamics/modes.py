@@ -313,7 +313,8 @@ def eigen_bands(
     for name, value in params.values.items():
         minus, plus = params.uncertainty.get(name, (0.0, 0.0))
         sample[name] = rng.uniform(value - minus, value + plus, size=(n_samples, 1)) if minus or plus else value
-    eigs = np.linalg.eigvals(factory(sample)(speeds))  # (S, n, 4)
+    eigs = np.linalg.eigvals(factory(sample)(speeds))
+    eigs = np.broadcast_to(eigs, (n_samples,) + eigs.shape[-2:])  # (S, n, 4) even with no uncertainty
     lower, upper = {}, {}
     for name, nom in nominal.modes.items():
         idx = np.argmin(np.abs(eigs - nom[None, :, None]), axis=-1)
