@@ -1,0 +1,178 @@
+"""Automatic segmentation of recordings into analysis windows.
+
+- Impulse trials: a lateral push shows as a burst of ``y_acceleration`` followed by a lean-rate
+  swing in the same direction; the window starts at the first lean-rate peak after the push (where
+  the push has ended and the free response begins, as in the thesis) and lasts one second.
+- Sine trials: complex demodulation of the steer torque at the trial frequency gives a local
+  amplitude and phase; steady stretches (amplitude within a band, phase not drifting) are cut to
+  whole periods.
+
+Every window carries a quality score in [0, 1]; a person can replace any window with
+:func:`~refbike.trials.windows.override_window`, which keeps the detected one as ``original``.
+Inputs are plain arrays, so simulated responses segment the same way.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .frequency_response import sine_amplitude
+from .weave_fit import fit_weave
+from .windows import Window
+
+__all__ = ["detect_impulses", "detect_sine_segments", "segment_recording", "IMPULSE_WINDOW_S"]
+
+IMPULSE_WINDOW_S = 1.0
+_PUSH_ACCEL = 1.5          # m/s^2, smoothed lateral acceleration that counts as a push
+_MIN_PEAK_RATE = 0.12      # rad/s, smallest lean-rate swing treated as a response
+_REFRACTORY_S = 4.0        # s: the free response rings for seconds; pushes come 8-10 s apart
+
+
+def _smooth(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    if n <= 1:
+        return x
+    return np.convolve(x, np.ones(n) / n, mode="same")
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """(start, stop) of the True runs of ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate_hz: float = 100.0, *,
+                    window_s: float = IMPULSE_WINDOW_S, min_quality: float = 0.5) -> list[Window]:
+    """Find impulse responses.
+
+    Parameters
+    ----------
+    lean_rate : array_like
+        rad/s.
+    y_acceleration : array_like
+        Lateral acceleration, m/s^2 (marks the pushes).
+    sample_rate_hz : float
+    window_s : float
+        Window length, s (the thesis used 1 s).
+    min_quality : float
+        Windows scoring below are dropped (scores: R^2 of a weave fit, 0 if the fit is refused).
+
+    Returns
+    -------
+    list of Window
+        ``kind="impulse"``, ``source="auto"``, in time order.
+    """
+    q = np.asarray(lean_rate, dtype=float)
+    acc = np.asarray(y_acceleration, dtype=float)
+    fs = float(sample_rate_hz)
+    n_win = int(round(window_s * fs))
+    acc_s = _smooth(acc - np.median(acc), max(int(0.05 * fs), 1))
+    q_s = _smooth(q, 3)
+    noise = 1.4826 * float(np.median(np.abs(np.diff(q)))) / math.sqrt(2)
+    peak_min = max(_MIN_PEAK_RATE, 8 * noise)
+    windows: list[Window] = []
+    next_allowed = 0
+    for start, stop in _runs(np.abs(acc_s) > _PUSH_ACCEL):
+        if start < next_allowed or stop - start < max(int(0.03 * fs), 2):
+            continue
+        sign = 1.0 if acc_s[start:stop].mean() > 0 else -1.0
+        search_end = min(stop + int(0.4 * fs), q.size - n_win)
+        if search_end <= start:
+            continue
+        seg = sign * q_s[start:search_end]
+        # first local maximum of the response in the push direction, above the noise
+        k = int(np.argmax(seg))
+        above = np.flatnonzero(seg > peak_min)
+        if not above.size or seg[k] < peak_min:
+            continue
+        # walk from the first crossing to the first peak (not the global one if it rings later)
+        i = int(above[0])
+        while i + 1 < seg.size and seg[i + 1] >= seg[i]:
+            i += 1
+        w0 = start + i
+        w1 = w0 + n_win
+        if w1 > q.size:
+            continue
+        fit = fit_weave(np.arange(n_win) / fs, q[w0:w1])
+        quality = max(fit.r_squared, 0.0) if fit.accepted else 0.0
+        next_allowed = w0 + int(_REFRACTORY_S * fs)
+        if quality < min_quality:
+            continue
+        note = f"push {sign * acc_s[start:stop].max() * sign:+.1f} m/s^2, peak {sign * seg[i]:+.2f} rad/s, fit R^2 {fit.r_squared:.2f}"
+        windows.append(Window(start=w0, stop=w1, kind="impulse", quality=round(quality, 4), source="auto", note=note))
+    return windows
+
+
+def detect_sine_segments(torque: ArrayLike, frequency_hz: float, sample_rate_hz: float = 100.0, *,
+                         min_periods: float = 2.0, amplitude_band: float = 0.3,
+                         min_quality: float = 0.5) -> list[Window]:
+    """Find steady sinusoidal stretches of the steer torque.
+
+    Parameters
+    ----------
+    torque : array_like
+        Input steer torque, N m.
+    frequency_hz : float
+        Nominal input frequency, Hz.
+    sample_rate_hz : float
+    min_periods : float
+        Shortest segment, in periods.
+    amplitude_band : float
+        Allowed relative deviation of the local amplitude from the segment's median.
+    min_quality : float
+        Segments scoring below are dropped (score: sine-fit R^2 times amplitude steadiness).
+
+    Returns
+    -------
+    list of Window
+        ``kind="sine"``, cut to whole periods, in time order.
+    """
+    u = np.asarray(torque, dtype=float)
+    fs = float(sample_rate_hz)
+    f = float(frequency_hz)
+    period = fs / f
+    p = max(int(round(period)), 2)
+    t = np.arange(u.size) / fs
+    centred = u - _smooth(u, p)
+    z = _smooth(centred * np.exp(-2j * math.pi * f * t), p)
+    amp = 2 * np.abs(z)
+    phase = np.unwrap(np.angle(z))
+    f_local = f - np.gradient(_smooth(phase, p)) * fs / (2 * math.pi)
+    floor = 4 * 1.4826 * float(np.median(np.abs(np.diff(u)))) + 1e-9
+    level = max(0.3 * float(np.quantile(amp, 0.99)), floor)
+    windows: list[Window] = []
+    for start, stop in _runs((amp > level) & (np.abs(f_local - f) < 0.15 * f)):
+        med = float(np.median(amp[start:stop]))
+        steady = np.abs(amp[start:stop] / med - 1) < amplitude_band
+        for s0, s1 in _runs(steady):
+            s0, s1 = start + s0, start + s1
+            n_periods = math.floor((s1 - s0) / period)
+            if n_periods < min_periods:
+                continue
+            length = int(round(n_periods * period))
+            w0 = s0 + (s1 - s0 - length) // 2
+            w1 = w0 + length
+            _, _, r2 = sine_amplitude(t[w0:w1], u[w0:w1], f)
+            seg_amp = amp[w0:w1]
+            steadiness = 1 - min(float(np.std(seg_amp) / np.mean(seg_amp)), 1.0)
+            quality = max(r2, 0.0) * steadiness
+            if quality < min_quality:
+                continue
+            windows.append(Window(start=int(w0), stop=int(w1), kind="sine", quality=round(quality, 4), source="auto",
+                                  note=f"{n_periods} periods, amplitude {np.mean(seg_amp):.2f} N m, R^2 {r2:.2f}"))
+    return windows
+
+
+def segment_recording(recording, *, frequency_hz: float | None = None) -> list[Window]:
+    """Segment a :class:`~refbike.trials.recording.Recording` by its metadata's kind."""
+    md = recording.metadata
+    if md.kind == "impulse":
+        return detect_impulses(recording["lean_rate"], recording["y_acceleration"], recording.sample_rate_hz)
+    if md.kind == "sine":
+        f = frequency_hz or md.frequency_hz
+        if f is None:
+            raise ValueError(f"{recording.name}: a sine trial needs frequency_hz to be segmented")
+        return detect_sine_segments(recording["hand_torque"], f, recording.sample_rate_hz)
+    raise ValueError(f"{recording.name}: unknown trial kind {md.kind!r}; set it in the manifest or the upload form")

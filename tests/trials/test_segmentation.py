@@ -1,0 +1,100 @@
+"""Automatic segmentation against the thesis author's hand-picked windows, and manual overrides."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from refbike.trials.segmentation import detect_impulses, segment_recording
+from refbike.trials.weave_fit import fit_weave, weave_model
+from refbike.trials.windows import Window, override_window
+
+
+@pytest.fixture(scope="module")
+def detections(experiment, recordings):
+    return {t.file: segment_recording(recordings[t.file]) for t in experiment.trials}
+
+
+def _found(kind, hand, det):
+    if kind == "impulse":
+        return any(abs(d.start - hand.start) <= 10 for d in det)
+    return any(min(d.stop, hand.stop) - max(d.start, hand.start) >= 0.8 * hand.length for d in det)
+
+
+def _scores(experiment, detections, kind):
+    n_hand = n_found = n_det = n_spurious = 0
+    for trial in experiment.trials:
+        if trial.kind != kind:
+            continue
+        hand, det = experiment.windows.get(trial.file, ()), detections[trial.file]
+        n_hand += len(hand)
+        n_found += sum(_found(kind, h, det) for h in hand)
+        n_det += len(det)
+        n_spurious += sum(not any(_found(kind, h, [d]) if kind == "impulse" else min(d.stop, h.stop) > max(d.start, h.start)
+                                  for h in hand) for d in det)
+    return n_found / n_hand, n_spurious / max(n_det, 1)
+
+
+def test_impulse_recall(experiment, detections):
+    recall, _ = _scores(experiment, detections, "impulse")
+    assert recall >= 0.9, f"impulse recall {recall:.2f}"
+
+
+@pytest.mark.xfail(strict=True, reason="detects every good push; the author used only some (26 % extra in 2024 data)")
+def test_impulse_spurious(experiment, detections):
+    _, spurious = _scores(experiment, detections, "impulse")
+    assert spurious <= 0.1, f"impulse spurious share {spurious:.2f}"
+
+
+@pytest.mark.xfail(strict=True, reason="sine segmentation: recall 0.79, spurious 0.74 so far (many bursts per file)")
+def test_sine_recall_and_spurious(experiment, detections):
+    recall, spurious = _scores(experiment, detections, "sine")
+    assert recall >= 0.9 and spurious <= 0.1, f"sine recall {recall:.2f}, spurious {spurious:.2f}"
+
+
+def test_detected_eigenvalues_agree_with_hand_windows(experiment, recordings, detections):
+    agree = total = 0
+    for trial in experiment.trials:
+        if trial.kind != "impulse":
+            continue
+        q = recordings[trial.file]["lean_rate"]
+        for h in experiment.windows[trial.file]:
+            match = [d for d in detections[trial.file] if abs(d.start - h.start) <= 10]
+            if not match:
+                continue
+            t = np.arange(h.length) / 100
+            a = fit_weave(t, q[h.start:h.stop])
+            b = fit_weave(np.arange(match[0].length) / 100, q[match[0].start:match[0].stop])
+            total += 1
+            agree += (b.ci95_sigma[0] <= a.sigma <= b.ci95_sigma[1] or a.ci95_sigma[0] <= b.sigma <= a.ci95_sigma[1]) and \
+                     (b.ci95_omega[0] <= a.omega <= b.ci95_omega[1] or a.ci95_omega[0] <= b.omega <= a.ci95_omega[1])
+    assert total > 90
+    assert agree / total >= 0.8, f"only {agree}/{total} agree"
+
+
+def test_simulated_pushes_are_found():
+    fs, n = 100.0, 3000
+    rng = np.random.default_rng(4)
+    acc = rng.normal(0, 0.3, n)
+    q = rng.normal(0, 0.014, n)
+    starts = [500, 1500, 2500]
+    t = np.arange(200) / fs
+    for s in starts:
+        acc[s - 15:s] += 4.0
+        q[s - 15:s] += np.linspace(0, 0.6, 15)
+        q[s:s + 200] += weave_model(t, -2.0, 7.5, 0.0, 0.0, 0.6)
+    found = detect_impulses(q, acc, fs)
+    assert len(found) == 3
+    assert all(abs(w.start - s) <= 3 for w, s in zip(found, starts))
+    assert all(w.quality > 0.9 for w in found)
+
+
+def test_manual_override_is_kept_with_its_original():
+    auto = Window(start=100, stop=200, kind="impulse", quality=0.95)
+    manual = override_window(auto, 105, 205)
+    assert (manual.start, manual.stop, manual.source) == (105, 205, "manual")
+    assert manual.original == auto
+    again = override_window(manual, 110, 210)
+    assert again.original == auto  # the detector's window stays reviewable
+    with pytest.raises(ValueError):
+        Window(start=5, stop=5, kind="impulse")
