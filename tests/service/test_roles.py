@@ -1,0 +1,170 @@
+"""Every route, every role: who may (2xx) and who may not (403; 401 without credentials).
+
+The route table below must list exactly the routes the app has, so a new route without a role
+test fails ``test_every_route_is_in_the_table``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any, Callable
+
+import pytest
+
+from svc_support import BENCHMARK_DOC, PASSWORDS, Env, teensy_log
+
+ROLES = ("admin", "designer", "reviewer", "viewer")
+ALL = set(ROLES)
+DESIGN = {"admin", "designer"}
+TRIALS = {"admin", "reviewer"}
+ADMIN = {"admin"}
+_counter = itertools.count()
+
+
+def _world(env: Env) -> dict[str, Any]:
+    """One of each resource, made by the admin."""
+    c, h = env.client, env.h("admin")
+    bike = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()
+    design = c.post("/api/designs", json={"name": "d", "bicycle_id": bike["id"], "changes": {"c": 0.07},
+                                         "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB", "xB"], "solve_at": 5.0},
+                    headers=h).json()
+    table = c.post("/api/gain-tables", json={"name": "t", "speeds": [1.0, 2.0], "F_total": [[1, 2, 3, 4], [5, 6, 7, 8]],
+                                             "G": [[0.1, 0.2], [0.3, 0.4]]}, headers=h).json()
+    device = c.post("/api/devices", json={"name": "bike", "serial_url": "loop://"}, headers=h).json()
+    trial = c.post("/api/trials", files={"file": ("t.log", teensy_log(0))}, data={"kind": "impulse", "controller": "sil",
+                                                                                  "speed_mps": "3"}, headers=h).json()
+    push = c.post(f"/api/devices/{device['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
+    analysis = c.post(f"/api/trials/{trial['id']}/analyses", json={}, headers=h).json()
+    run = c.post("/api/diagnosis-runs", json={"trial_ids": [trial["id"]]}, headers=h).json()
+    job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bike["id"], "speeds": [4.0]}}, headers=h).json()
+    return {"bike": bike["id"], "design": design["id"], "table": table["id"], "device": device["id"], "trial": trial["id"],
+            "push": push["id"], "analysis": analysis["id"], "run": run["id"], "job": job["id"]}
+
+
+Req = Callable[[Env, dict[str, Any], str], dict[str, Any]]
+
+
+def _head(env: Env, path: str) -> int:
+    return env.client.get(path, headers=env.h("admin")).json()["head_version"]
+
+
+def _fresh_job(env: Env, w: dict[str, Any], role: str) -> int:
+    maker = role if role in DESIGN else "designer"
+    r = env.client.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": w["bike"], "speeds": [4.0]}},
+                        headers=env.h(maker))
+    return r.json()["id"]
+
+
+def _own_token(env: Env, w: dict[str, Any], role: str) -> int:
+    return env.client.post("/api/auth/tokens", json={"name": "x"}, headers=env.h(role)).json()["id"]
+
+
+# (method, path template, who may, request builder -> kwargs for the client, path filled from the world)
+ROUTES: list[tuple[str, str, set[str], Req | None]] = [
+    ("POST", "/api/auth/logout", ALL, None),
+    ("GET", "/api/auth/me", ALL, None),
+    ("POST", "/api/auth/password", ALL, lambda e, w, r: {"json": {"current_password": PASSWORDS[r], "new_password": PASSWORDS[r]}}),
+    ("POST", "/api/auth/tokens", ALL, lambda e, w, r: {"json": {"name": "script"}}),
+    ("GET", "/api/auth/tokens", ALL, None),
+    ("DELETE", "/api/auth/tokens/{token_id}", ALL, lambda e, w, r: {"path": {"token_id": _own_token(e, w, r)}}),
+    ("GET", "/api/users", ADMIN, None),
+    ("POST", "/api/users", ADMIN, lambda e, w, r: {"json": {"username": f"u{next(_counter)}", "password": "long-enough-pw", "role": "viewer"}}),
+    ("GET", "/api/users/{user_id}", ADMIN, lambda e, w, r: {"path": {"user_id": e.user_ids["viewer"]}}),
+    ("PATCH", "/api/users/{user_id}", ADMIN, lambda e, w, r: {"path": {"user_id": e.user_ids["viewer"]}, "json": {"active": True}}),
+    ("GET", "/api/bicycles", ALL, None),
+    ("POST", "/api/bicycles", DESIGN, lambda e, w, r: {"json": {"document": BENCHMARK_DOC}}),
+    ("GET", "/api/bicycles/{bicycle_id}", ALL, None),
+    ("PUT", "/api/bicycles/{bicycle_id}", DESIGN, lambda e, w, r: {"json": {"base_version": _head(e, f"/api/bicycles/{w['bike']}"), "document": BENCHMARK_DOC}}),
+    ("GET", "/api/bicycles/{bicycle_id}/revisions", ALL, None),
+    ("GET", "/api/bicycles/{bicycle_id}/revisions/{version}", ALL, None),
+    ("GET", "/api/bicycles/{bicycle_id}/revisions/{version}/benchmark.txt", ALL, None),
+    ("GET", "/api/bicycles/{bicycle_id}/diff", ALL, lambda e, w, r: {"params": {"from": 1}}),
+    ("POST", "/api/bicycles/{bicycle_id}/restore", DESIGN, lambda e, w, r: {"json": {"version": 1, "base_version": _head(e, f"/api/bicycles/{w['bike']}")}}),
+    ("GET", "/api/bicycles/{bicycle_id}/eigenvalues", ALL, lambda e, w, r: {"params": {"speeds": "1:5:5"}}),
+    ("GET", "/api/designs", ALL, None),
+    ("POST", "/api/designs", DESIGN, lambda e, w, r: {"json": {"name": "n", "bicycle_id": w["bike"], "changes": {"c": 0.07},
+                                                               "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"], "solve_at": 4.0}}),
+    ("GET", "/api/designs/{design_id}", ALL, None),
+    ("PUT", "/api/designs/{design_id}", DESIGN, lambda e, w, r: {"json": {"base_version": _head(e, f"/api/designs/{w['design']}"), "changes": {"c": 0.075},
+                                                                          "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"], "solve_at": 5.0}}),
+    ("GET", "/api/designs/{design_id}/revisions", ALL, None),
+    ("GET", "/api/designs/{design_id}/revisions/{version}", ALL, None),
+    ("POST", "/api/designs/{design_id}/restore", DESIGN, lambda e, w, r: {"json": {"version": 1, "base_version": _head(e, f"/api/designs/{w['design']}")}}),
+    ("GET", "/api/designs/{design_id}/eigenvalues", ALL, lambda e, w, r: {"params": {"speeds": "1:5:5"}}),
+    ("GET", "/api/gain-tables", ALL, None),
+    ("POST", "/api/gain-tables", DESIGN, lambda e, w, r: {"json": {"name": "t", "speeds": [1.0, float(2 + next(_counter))],
+                                                                   "F_total": [[1, 2, 3, 4], [1, 2, 3, 4]], "G": [[1, 0], [1, 0]]}}),
+    ("GET", "/api/gain-tables/{table_id}", ALL, None),
+    ("GET", "/api/gain-tables/{table_id}/download/{fmt}", ALL, lambda e, w, r: {"path": {"fmt": "h"}}),
+    ("GET", "/api/devices", ALL, None),
+    ("POST", "/api/devices", DESIGN, lambda e, w, r: {"json": {"name": f"dev{next(_counter)}", "serial_url": "loop://"}}),
+    ("GET", "/api/devices/{device_id}", ALL, None),
+    ("PATCH", "/api/devices/{device_id}", DESIGN, lambda e, w, r: {"json": {"version": e.client.get(f"/api/devices/{w['device']}", headers=e.h("admin")).json()["version"], "notes": r}}),
+    ("POST", "/api/devices/{device_id}/pushes", DESIGN, lambda e, w, r: {"json": {"gain_table_id": w["table"]}}),
+    ("GET", "/api/devices/{device_id}/pushes", ALL, None),
+    ("GET", "/api/pushes", ALL, None),
+    ("GET", "/api/pushes/{push_id}", ALL, None),
+    ("GET", "/api/trials", ALL, None),
+    ("POST", "/api/trials", TRIALS, lambda e, w, r: {"files": {"file": ("x.log", teensy_log(next(_counter) + 1))}}),
+    ("GET", "/api/trials/{trial_id}", ALL, None),
+    ("GET", "/api/trials/{trial_id}/content", ALL, None),
+    ("POST", "/api/trials/{trial_id}/reviews", TRIALS, lambda e, w, r: {"json": {"status": "accepted", "comment": r}}),
+    ("GET", "/api/trials/{trial_id}/reviews", ALL, None),
+    ("POST", "/api/trials/{trial_id}/analyses", TRIALS, lambda e, w, r: {"json": {}}),
+    ("GET", "/api/trials/{trial_id}/analyses", ALL, None),
+    ("GET", "/api/analyses/{analysis_id}", ALL, None),
+    ("GET", "/api/jobs", ALL, None),
+    ("POST", "/api/jobs", DESIGN, lambda e, w, r: {"json": {"kind": "sensitivity", "params": {"bicycle_id": w["bike"]}}}),
+    ("GET", "/api/jobs/{job_id}", ALL, None),
+    # the creator of a job or an admin: jobs here are made by the designer (or by the admin itself)
+    ("POST", "/api/jobs/{job_id}/cancel", DESIGN, lambda e, w, r: {"path": {"job_id": _fresh_job(e, w, r)}}),
+    ("POST", "/api/diagnosis-runs", TRIALS, lambda e, w, r: {"json": {"trial_ids": [w["trial"]]}}),
+    ("GET", "/api/diagnosis-runs", ALL, None),
+    ("GET", "/api/diagnosis-runs/{run_id}", ALL, None),
+]
+PUBLIC = {("GET", "/api/health"), ("POST", "/api/auth/login")}
+
+
+def _path(template: str, w: dict[str, Any], extra: dict[str, Any]) -> str:
+    values = {"bicycle_id": w["bike"], "design_id": w["design"], "table_id": w["table"], "device_id": w["device"],
+              "trial_id": w["trial"], "push_id": w["push"], "analysis_id": w["analysis"], "run_id": w["run"],
+              "job_id": w["job"], "version": 1, "fmt": "csv", **extra}
+    return template.format(**values)
+
+
+def test_every_route_is_in_the_table(env: Env) -> None:
+    paths = env.client.get("/openapi.json").json()["paths"]
+    app_routes = {(m.upper(), p) for p, ops in paths.items() for m in ops}
+    table = {(m, p) for m, p, _, _ in ROUTES} | PUBLIC
+    assert app_routes == table
+
+
+@pytest.mark.parametrize("method,template,allowed,builder", ROUTES, ids=[f"{m} {p}" for m, p, _, _ in ROUTES])
+def test_route_roles(env: Env, method: str, template: str, allowed: set[str], builder: Req | None) -> None:
+    w = _world(env)
+    for who in (None, *ROLES):
+        kwargs = builder(env, w, who or "viewer") if builder else {}
+        path = _path(template, w, kwargs.pop("path", {}))
+        r = env.client.request(method, path, headers=env.h(who), **kwargs)
+        if who is None:
+            assert r.status_code == 401, (path, r.text)
+            assert r.headers["content-type"].startswith("application/problem+json")
+        elif who in allowed:
+            assert 200 <= r.status_code < 300, (who, method, path, r.status_code, r.text)
+        else:
+            assert r.status_code == 403, (who, method, path, r.status_code, r.text)
+            assert r.json()["status"] == 403
+
+
+def test_public_routes(env: Env) -> None:
+    assert env.client.get("/api/health").json() == {"status": "ok"}
+    r = env.client.post("/api/auth/login", json={"username": "viewer", "password": PASSWORDS["viewer"]})
+    assert r.status_code == 200 and r.json()["user"]["role"] == "viewer"
+
+
+def test_cancel_by_non_creator_is_refused(env: Env) -> None:
+    w = _world(env)  # w["job"] was made by the admin
+    job = _fresh_job(env, w, "designer")
+    other = env.client.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": w["bike"]}}, headers=env.h("admin")).json()["id"]
+    assert env.client.post(f"/api/jobs/{other}/cancel", headers=env.h("designer")).status_code == 403
+    assert env.client.post(f"/api/jobs/{job}/cancel", headers=env.h("designer")).json()["status"] == "cancelled"
