@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq, linear_sum_assignment
 
 from refbike.dynamics.parameters import ParameterSet
+from refbike.dynamics.roots import eigvals
 from refbike.dynamics.whipple import BenchmarkMatrices, state_space
 
 __all__ = [
@@ -39,6 +40,10 @@ System = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 MODE_NAMES: tuple[str, ...] = ("weave", "capsize", "castor")
 
 _PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.intp)  # (24, 4)
+_PERM_INDEX = {tuple(p): k for k, p in enumerate(_PERMUTATIONS.tolist())}
+_IDENTITY = _PERM_INDEX[(0, 1, 2, 3)]
+#: _COMPOSE[p][o]: track order o (track k at raw index o[k]) followed by step p (raw j -> p[j])
+_COMPOSE = [[_PERM_INDEX[tuple(int(p[o_k]) for o_k in o)] for o in _PERMUTATIONS] for p in _PERMUTATIONS]
 _COMPLEX_TOL = 1e-9  # |imag| (rad/s) above which an eigenvalue counts as oscillatory
 
 
@@ -72,18 +77,18 @@ def track_eigenvalues(eigs: NDArray[np.complex128]) -> NDArray[np.complex128]:
     if n < 2:
         return eigs.copy()
     prev, nxt = eigs[..., :-1, :], eigs[..., 1:, :]
-    # cost[..., i, p]: distance when raw index j at step i goes to raw index PERM[p][j] at i+1
-    cost = np.abs(nxt[..., _PERMUTATIONS] - prev[..., None, :]) ** 2
-    best = np.argmin(cost.sum(axis=-1), axis=-1)  # (..., n-1)
-    batch = eigs.shape[:-2]
-    order = np.empty(batch + (n, 4), dtype=np.intp)
-    order[..., 0, :] = np.arange(4)
+    # sum_j |nxt[p(j)] - prev[j]|^2 = const - 2 sum_j Re(conj(prev[j]) nxt[p(j)]): maximise the
+    # overlap of permutation p instead (real gathers only)
+    overlap = (prev.real[..., :, None] * nxt.real[..., None, :] + prev.imag[..., :, None] * nxt.imag[..., None, :])
+    score = overlap[..., np.arange(4), _PERMUTATIONS].sum(axis=-1)  # (..., n-1, 24)
+    best = np.argmax(score, axis=-1)  # (..., n-1)
+    # compose the assignments along the grid as permutation indices (a scan over small ints)
     flat_best = best.reshape(-1, n - 1)
-    flat_order = order.reshape(-1, n, 4)
-    rows = np.arange(flat_order.shape[0])[:, None]
-    for i in range(n - 1):
-        perm = _PERMUTATIONS[flat_best[:, i]]  # (b, 4): raw j at i -> raw perm[j] at i+1
-        flat_order[:, i + 1, :] = perm[rows, flat_order[:, i, :]]
+    codes = np.empty(flat_best.shape[:1] + (n,), dtype=np.intp)
+    codes[:, 0] = _IDENTITY
+    for b in range(flat_best.shape[0]):
+        codes[b, 1:] = list(itertools.accumulate(flat_best[b].tolist(), lambda o, p: _COMPOSE[p][o], initial=_IDENTITY))[1:]
+    order = _PERMUTATIONS[codes].reshape(eigs.shape)
     return np.take_along_axis(eigs, order, axis=-1)
 
 
@@ -243,7 +248,7 @@ def eigen_sweep(system: System | ParameterSet | BenchmarkMatrices, speeds: Array
         raise ValueError("speeds: must be strictly increasing")
     # tracking needs small steps: track on a refined grid and report the requested speeds
     dense, keep = _tracking_grid(speeds)
-    tracks = track_eigenvalues(np.linalg.eigvals(system(dense)))
+    tracks = track_eigenvalues(eigvals(system(dense)))
     labels = _label_tracks(tracks)
     dense_modes = _mode_values(tracks, labels)
     crossings = _find_crossings(system, dense, dense_modes) if critical_speeds and speeds.size > 1 else []
@@ -313,7 +318,7 @@ def eigen_bands(
     for name, value in params.values.items():
         minus, plus = params.uncertainty.get(name, (0.0, 0.0))
         sample[name] = rng.uniform(value - minus, value + plus, size=(n_samples, 1)) if minus or plus else value
-    eigs = np.linalg.eigvals(factory(sample)(speeds))
+    eigs = eigvals(factory(sample)(speeds))
     eigs = np.broadcast_to(eigs, (n_samples,) + eigs.shape[-2:])  # (S, n, 4) even with no uncertainty
     lower, upper = {}, {}
     for name, nom in nominal.modes.items():
