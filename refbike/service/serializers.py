@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any
+from contextlib import contextmanager
+from typing import Any, Iterator
 
 from refbike.store.models import (
     Analysis, ApiToken, Bicycle, BicycleRevision, Design, DesignRevision, Device, DiagnosisRun, GainTable, Job, Push,
@@ -97,3 +98,21 @@ def diagnosis_out(d: DiagnosisRun) -> dict[str, Any]:
     return {"id": d.id, "trial_ids": d.trial_ids,
             "design_revision": {"design_id": dr.design_id, "version": dr.version} if dr is not None else None,
             "created_at": d.created_at, "job": job_out(d.job)}
+
+
+def conflict_problem(exc: Any) -> Any:
+    """A 409 problem carrying the current revision (built while its session is still open)."""
+    from refbike.service.problems import Problem
+
+    return Problem(409, "Version conflict", f"{exc}; merge your change into it and save again", "base_version",
+                   current=revision_out(exc.current))
+
+
+@contextmanager
+def conflicts_as_problems() -> Iterator[None]:
+    from refbike.store.repositories import VersionConflict
+
+    try:
+        yield
+    except VersionConflict as exc:
+        raise conflict_problem(exc) from None

@@ -11,7 +11,7 @@ from refbike.service.compute import eigen_doc, parse_document, parse_speeds
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.problems import Problem
 from refbike.service.schemas import BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, Restore, RevisionSave
-from refbike.service.serializers import bicycle_out, bicycle_revision_out
+from refbike.service.serializers import bicycle_out, bicycle_revision_out, conflicts_as_problems
 from refbike.store import repositories as repo
 from refbike.store.models import Bicycle
 
@@ -48,7 +48,8 @@ def get_bicycle(bicycle_id: int, _: Reader, db: SessionDep) -> dict:
             responses=_CONFLICT)
 def save_bicycle(bicycle_id: int, body: RevisionSave, user: DesignerUser, db: SessionDep) -> dict:
     _, doc = parse_document(body.document.model_dump())
-    rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, doc, user.id, body.message)
+    with conflicts_as_problems():
+        rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, doc, user.id, body.message)
     return bicycle_revision_out(rev)
 
 
@@ -82,7 +83,9 @@ def diff(bicycle_id: int, _: Reader, db: SessionDep,
 def restore(bicycle_id: int, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
     old = repo.bicycle_revision(db, bicycle_id, body.version)
     message = body.message or f"restored version {old.version}"
-    rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, dict(old.document), user.id, message, restored_from=old.version)
+    with conflicts_as_problems():
+        rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, dict(old.document), user.id, message,
+                                         restored_from=old.version)
     return bicycle_revision_out(rev)
 
 

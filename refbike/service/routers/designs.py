@@ -12,7 +12,7 @@ from refbike.service.compute import design_reference_system, eigen_doc, parse_sp
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.routers.bicycles import SPEEDS_HELP
 from refbike.service.schemas import DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, Restore
-from refbike.service.serializers import design_out, design_revision_out
+from refbike.service.serializers import conflicts_as_problems, design_out, design_revision_out
 from refbike.store import repositories as repo
 from refbike.store.models import Design, DesignRevision
 
@@ -58,7 +58,8 @@ def get_design(design_id: int, _: Reader, db: SessionDep) -> dict:
 def save_design(design_id: int, body: DesignSave, user: DesignerUser, db: SessionDep) -> dict:
     design = repo.get_design(db, design_id)
     fields = _solved_fields(db, design.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
-    return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id, body.name))
+    with conflicts_as_problems():
+        return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id, body.name))
 
 
 @router.get("/{design_id}/revisions", response_model=list[DesignRevisionOut], summary="History, oldest first")
@@ -78,7 +79,8 @@ def restore(design_id: int, body: Restore, user: DesignerUser, db: SessionDep) -
     fields = {c: getattr(old, c) for c in ("plant_revision_id", "changes", "dependent", "solve_at", "status", "reference",
                                            "dependent_values", "residual", "feasible", "violations")}
     fields.update(message=body.message or f"restored version {old.version}", restored_from=old.version)
-    return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id))
+    with conflicts_as_problems():
+        return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id))
 
 
 def _reference_eigen(db: Any, rev: DesignRevision, speeds: str) -> dict:
