@@ -20,6 +20,8 @@ from device_bridge.errors import (
     BridgeError,
     DeviceNack,
     DeviceRebooted,
+    LinkLost,
+    LinkTimeout,
     MessageError,
     PushError,
     SchemaMismatch,
@@ -33,6 +35,7 @@ from device_bridge.messages import (
     ControllerMode,
     Hello,
     HelloReply,
+    Nack,
     NackCode,
     Rollback,
     SetController,
@@ -58,7 +61,6 @@ __all__ = [
     "set_controller",
 ]
 
-_MAX_REWINDS = 8  # OUT_OF_ORDER answers tolerated per push before giving up
 
 
 class PushOutcome(str, Enum):
@@ -182,13 +184,15 @@ def set_controller(transport: SerialTransport, mode: ControllerMode) -> None:
 class _Push:
     """State of one push in progress (kept out of ``push_table`` to keep each step short)."""
 
-    def __init__(self, transport: SerialTransport, table: GainTable, progress: ProgressCallback | None, chunk_size: int) -> None:
+    def __init__(self, transport: SerialTransport, table: GainTable, progress: ProgressCallback | None, chunk_size: int, window: int) -> None:
         self.transport = transport
         self.image = table.to_image()
         self.crc = crc32(self.image)
         self.n_rows = table.n_rows
         self.progress = progress
         self.chunk_size = chunk_size
+        self.window = window
+        self.max_setbacks = transport.retries * max(4, len(self.image) // chunk_size)
         self.transfer_id = random.randrange(1, 0x10000)
         self.hello: HelloReply | None = None
         self.verified = False
@@ -217,25 +221,48 @@ class _Push:
         return read_status(self.transport)
 
     def stage(self) -> None:
+        """Send the image with up to ``window`` chunks in flight, going back to the offset the
+        device holds after any loss (go-back-N); every resend counts against the retries."""
         total = len(self.image)
         self.request_stage(StageBegin(self.transfer_id, self.n_rows, total, self.crc))
-        offset, rewinds = 0, 0
-        while offset < total:
-            data = self.image[offset : offset + self.chunk_size]
+        transport = self.transport
+        frame_bytes = min(self.chunk_size, total) + 16
+        confirmed = next_offset = 0
+        in_flight: dict[int, int] = {}  # seq -> end offset of its chunk
+        setbacks = 0
+        reconnects_left = transport.reconnect_attempts
+        while confirmed < total:
             try:
-                held = self.request_stage(StageChunk(self.transfer_id, offset, data))
-            except DeviceNack as nack:
-                # A chunk we believe acknowledged did not land (its reply was a cached one from a
-                # resend): go back to where the device says it is, a bounded number of times.
-                if nack.code != NackCode.OUT_OF_ORDER or rewinds >= _MAX_REWINDS or nack.detail > offset:
+                while len(in_flight) < self.window and next_offset < total:
+                    data = self.image[next_offset : next_offset + self.chunk_size]
+                    seq = transport.submit(StageChunk(self.transfer_id, next_offset, data))
+                    next_offset += len(data)
+                    in_flight[seq] = next_offset
+                got = transport.collect(in_flight, transport.reply_deadline(frame_bytes * len(in_flight)))
+            except LinkLost:
+                reconnects_left -= 1
+                if reconnects_left < 0:
                     raise
-                rewinds += 1
-                offset = nack.detail
-                continue
-            if held < offset + len(data):
-                raise MessageError(f"device holds {held} bytes after chunk ending at {offset + len(data)}")
-            offset += len(data)
-            self.report("stage", offset)
+                got = None
+            if got is not None:
+                seq, reply = got
+                in_flight.pop(seq, None)
+                if isinstance(reply, StageAck) and reply.transfer_id == self.transfer_id:
+                    confirmed = max(confirmed, reply.received_bytes)
+                    self.report("stage", confirmed)
+                    continue
+                if not (isinstance(reply, Nack) and reply.code == NackCode.OUT_OF_ORDER):
+                    if isinstance(reply, Nack):
+                        raise DeviceNack(reply.request_type, reply.code, reply.detail)
+                    raise MessageError(f"STAGE_CHUNK answered by {reply!r}")
+                confirmed = max(confirmed, reply.detail)
+            # a chunk or its reply was lost: go back to what the device holds
+            setbacks += 1
+            transport.stats.retries += 1
+            if setbacks > self.max_setbacks:
+                raise LinkTimeout(f"staging made no progress after {setbacks} resends")
+            in_flight.clear()
+            next_offset = confirmed
 
     def request_stage(self, message: StageBegin | StageChunk) -> int:
         ack = self.transport.request(message, StageAck)
@@ -269,6 +296,7 @@ def push_table(
     who: str,
     progress: ProgressCallback | None = None,
     chunk_size: int = CHUNK_DATA_MAX,
+    window: int = 3,
     raise_on_failure: bool = False,
 ) -> PushResult:
     """Stage, verify and activate ``table`` on the device behind ``transport``.
@@ -283,6 +311,8 @@ def push_table(
         Called with a ``PushProgress`` after each step.
     chunk_size : int
         Image bytes per STAGE_CHUNK, 1..``CHUNK_DATA_MAX``.
+    window : int
+        STAGE_CHUNK requests in flight at once (1: stop-and-wait).
     raise_on_failure : bool
         Raise ``PushError`` (carrying the result) instead of returning a failed result.
 
@@ -291,17 +321,20 @@ def push_table(
     PushResult
         Never raises for link or device faults unless ``raise_on_failure``.
     """
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
     if not 1 <= chunk_size <= CHUNK_DATA_MAX:
         raise ValueError(f"chunk_size must be 1..{CHUNK_DATA_MAX}, got {chunk_size}")
     started_at = _dt.datetime.now(_dt.timezone.utc).isoformat()
     t0 = time.monotonic()
     retries0, reconnects0 = transport.stats.retries, transport.stats.reconnects
     boots0 = len(transport.stats.boot_notices)
-    push = _Push(transport, table, progress, chunk_size)
+    push = _Push(transport, table, progress, chunk_size, window)
     after: StatusReply | None = None
     reason, error_type = "", ""
     try:
-        after = push.run()
+        with transport.lock:
+            after = push.run()
         if len(transport.stats.boot_notices) > boots0 and after.active_crc != push.crc:
             raise DeviceRebooted("device rebooted during the push")
     except (BridgeError, OSError) as exc:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Container
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -129,11 +129,33 @@ class SerialTransport:
                 except (serial.SerialException, OSError):
                     pass
 
+    def _drop_lost_port(self) -> None:
+        """Forget a port whose link died. pyserial's ``socket://`` close() sleeps 0.3 s "to give
+        the server time"; a dead connection needs no courtesy, so close its socket directly."""
+        port, self._port = self._port, None
+        if port is None:
+            return
+        sock = getattr(port, "_socket", None)
+        try:
+            if sock is not None:
+                sock.close()
+                port._socket = None
+                port.is_open = False
+            else:
+                port.close()
+        except (serial.SerialException, OSError):
+            pass
+
     def __enter__(self) -> SerialTransport:
         return self.open()
 
     def __exit__(self, *exc_info: Any) -> None:
         self.close()
+
+    @property
+    def lock(self) -> threading.RLock:
+        """Held for a whole exchange (e.g. a push) so a telemetry poller cannot eat its replies."""
+        return self._lock
 
     @property
     def is_open(self) -> bool:
@@ -172,16 +194,17 @@ class SerialTransport:
                     deadline = time.monotonic() + self.reply_timeout + wire_time(
                         len(wire) + _REPLY_OVERHEAD_BYTES, self.baudrate
                     )
-                    reply = self._await_reply(seq, deadline)
+                    got = self._await_reply({seq}, deadline)
                 except (serial.SerialException, OSError):
-                    self.close()
+                    self._drop_lost_port()
                     reconnects_left -= 1
                     if reconnects_left < 0:
                         raise LinkLost(f"{self.url} closed and could not be reopened") from None
                     continue
-                if reply is None:
+                if got is None:
                     self.stats.timeouts += 1
                     continue
+                reply = got[1]
                 if isinstance(reply, Nack):
                     raise DeviceNack(reply.request_type, reply.code, reply.detail)
                 if not isinstance(reply, expect):
@@ -191,6 +214,43 @@ class SerialTransport:
                 f"no reply to {type(message).__name__} from {self.url} after "
                 f"{self.retries + 1} attempts"
             )
+
+    def submit(self, message: Message) -> int:
+        """Send one request of a pipeline without waiting; return its sequence number.
+
+        Raises ``LinkLost`` (after closing the port) if the write fails; the next call reopens.
+        """
+        with self._lock:
+            self._ensure_open(self.reconnect_attempts)
+            seq = self.next_seq()
+            self.stats.requests += 1
+            try:
+                self._write(encode_message(message, seq))
+            except (serial.SerialException, OSError) as exc:
+                self._drop_lost_port()
+                raise LinkLost(f"{self.url}: write failed: {exc}") from exc
+            return seq
+
+    def collect(self, seqs: Container[int], deadline: float) -> tuple[int, Message] | None:
+        """Wait until ``deadline`` (monotonic s) for a reply to one of ``seqs``.
+
+        Returns ``(seq, message)`` (a ``Nack`` is returned, not raised), or None on timeout.
+        Raises ``LinkLost`` (after closing the port) if the port fails.
+        """
+        with self._lock:
+            try:
+                self._ensure_open(self.reconnect_attempts)
+                got = self._await_reply(seqs, deadline)
+            except (serial.SerialException, OSError) as exc:
+                self._drop_lost_port()
+                raise LinkLost(f"{self.url}: read failed: {exc}") from exc
+            if got is None:
+                self.stats.timeouts += 1
+            return got
+
+    def reply_deadline(self, n_bytes: int) -> float:
+        """Monotonic deadline for a reply to requests totalling ``n_bytes`` sent now."""
+        return time.monotonic() + self.reply_timeout + wire_time(n_bytes + _REPLY_OVERHEAD_BYTES, self.baudrate)
 
     def send(self, message: Message) -> None:
         """Send without waiting for a reply (e.g. to legacy firmware that never answers)."""
@@ -206,7 +266,7 @@ class SerialTransport:
                 self._ensure_open(self.reconnect_attempts)
                 self._await_reply(None, deadline)
             except (serial.SerialException, OSError) as exc:
-                self.close()
+                self._drop_lost_port()
                 raise LinkLost(f"{self.url} closed while polling: {exc}") from exc
 
     # -- internals -------------------------------------------------------------------------
@@ -228,7 +288,7 @@ class SerialTransport:
         self._port.write(wire)
         self.stats.bytes_sent += len(wire)
 
-    def _await_reply(self, seq: int | None, deadline: float) -> Message | None:
+    def _await_reply(self, seqs: Container[int] | None, deadline: float) -> tuple[int, Message] | None:
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -240,11 +300,11 @@ class SerialTransport:
                 continue
             self.stats.bytes_received += len(data)
             for frame in self.decoder.feed(data):
-                reply = self._dispatch(frame, seq)
+                reply = self._dispatch(frame, seqs)
                 if reply is not None:
-                    return reply
+                    return frame.seq, reply
 
-    def _dispatch(self, frame: Frame, seq: int | None) -> Message | None:
+    def _dispatch(self, frame: Frame, seqs: Container[int] | None) -> Message | None:
         try:
             message = decode_message(frame)
         except MessageError:
@@ -255,7 +315,7 @@ class SerialTransport:
             if self.on_unsolicited is not None:
                 self.on_unsolicited(message)
             return None
-        if seq is None or frame.seq != seq or frame.msg_type < MessageType.ACK:
+        if seqs is None or frame.seq not in seqs or frame.msg_type < MessageType.ACK:
             self.stats.stale_replies += 1
             return None
         return message
