@@ -1,0 +1,400 @@
+"""The effect library: unmodelled effects that can explain a mismatch (contract section 4).
+
+Every effect of the contract's vocabulary is a frozen dataclass with its ``name``, its
+``parameters`` (a dict in the contract's units), hard physical ``BOUNDS`` and a ``PRIOR`` range
+(literature values, domain brief section 5) per parameter. :func:`perturbation` folds a list of
+effects into one :class:`Perturbation`, which both the linear loop (:class:`EffectLoop`) and the
+sampled simulator (:mod:`refbike.diagnosis.simulate`) apply, so the two cannot disagree.
+
+How each effect acts (``x = [phi, delta, phidot, deltadot]``, ``b`` the steer column of ``B``):
+
+- ``steer_viscous_friction`` c: steer torque ``-c deltadot`` on the true plant (``A += b [0,0,0,-c]``).
+- ``steer_coulomb_friction`` tau: ``-tau sign(deltadot)``; nonlinear, simulator only.
+- ``motor_torque_gain`` k: applied fork torque = k x commanded (whole controller output).
+- ``fork_encoder_scale`` s: the controller sees (and the log holds) ``s delta`` and ``s deltadot``.
+- ``lean_rate_gyro_scale`` s: the controller sees (and the log holds) ``s phidot``.
+- ``speed_sensor_calibration`` slope, offset: gains scheduled on ``slope v + offset``.
+- ``control_delay`` tau: the command reaches the motor tau s late; simulator only (a linear
+  approximation, e.g. Pade, is still to do).
+- ``parameter_error`` {name: value}: the *true* plant has that value; the controller's gains stay
+  designed from the nominal plant, so the error corrupts the matching exactly as on the bike.
+- ``tire_lateral_slip``: needs extra tyre states; declared (vocabulary, bounds, priors) but not
+  yet applied by either model (:class:`NotImplementedError`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, ClassVar, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from refbike.dynamics.controllers import Controller
+from refbike.dynamics.parameters import ParameterSet
+from refbike.dynamics.whipple import state_space
+
+__all__ = [
+    "Effect", "SteerViscousFriction", "SteerCoulombFriction", "MotorTorqueGain", "ForkEncoderScale",
+    "LeanRateGyroScale", "SpeedSensorCalibration", "ControlDelay", "ParameterError", "TireLateralSlip",
+    "EFFECT_TYPES", "make_effect", "Perturbation", "perturbation", "EffectLoop",
+]
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Effect:
+    """Base class. Subclasses set ``name``, ``BOUNDS`` and ``PRIOR`` and their parameter fields.
+
+    ``BOUNDS`` are hard physical limits (a fit must stay inside), ``PRIOR`` the range the
+    literature or the lab's experience makes plausible (a start and a regulariser for fits).
+    """
+
+    name: ClassVar[str] = ""
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({})
+    #: the value of each parameter at which the effect does nothing
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({})
+    #: True when :class:`EffectLoop` (the linear closed loop) can represent it exactly
+    LINEAR: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        for key, value in self.parameters.items():
+            lo, hi = self.bounds[key]
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"{self.name}.{key}: must be within [{lo:g}, {hi:g}], got {value!r}")
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """Parameter values in the contract's units."""
+        return {k: float(getattr(self, k)) for k in self.BOUNDS}
+
+    @property
+    def bounds(self) -> Mapping[str, Range]:
+        """Hard physical limits per parameter."""
+        return self.BOUNDS
+
+    @property
+    def prior(self) -> Mapping[str, Range]:
+        """Plausible range per parameter."""
+        return self.PRIOR
+
+    def as_dict(self) -> dict[str, Any]:
+        """``{"effect": name, "parameters": {...}}`` as in the contract's ranking."""
+        return {"effect": self.name, "parameters": self.parameters}
+
+
+@dataclass(frozen=True)
+class SteerViscousFriction(Effect):
+    """Viscous steer-bearing friction, ``c`` N m s/rad (positive = dissipative)."""
+
+    c: float = 0.0
+    name: ClassVar[str] = "steer_viscous_friction"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"c": (-2.0, 5.0)})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"c": (0.0, 0.5)})  # Moore 2012: 0.34 +/- 0.04
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"c": 0.0})
+
+
+@dataclass(frozen=True)
+class SteerCoulombFriction(Effect):
+    """Coulomb steer friction, ``tau`` N m (torque ``-tau sign(deltadot)``)."""
+
+    tau: float = 0.0
+    name: ClassVar[str] = "steer_coulomb_friction"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.0, 2.0)})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.0, 0.3)})  # Moore 2012: 0.15 +/- 0.05
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"tau": 0.0})
+    LINEAR: ClassVar[bool] = False
+
+
+@dataclass(frozen=True)
+class MotorTorqueGain(Effect):
+    """Fork motor torque factor ``k`` = applied / commanded."""
+
+    k: float = 1.0
+    name: ClassVar[str] = "motor_torque_gain"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"k": (0.1, 3.0)})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"k": (0.7, 1.3)})
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"k": 1.0})
+
+
+@dataclass(frozen=True)
+class ForkEncoderScale(Effect):
+    """Fork encoder scale ``s`` = measured / true (angle and its rate)."""
+
+    s: float = 1.0
+    name: ClassVar[str] = "fork_encoder_scale"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.2, 5.0)})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.7, 1.3)})
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"s": 1.0})
+
+
+@dataclass(frozen=True)
+class LeanRateGyroScale(Effect):
+    """Lean-rate gyro scale ``s`` = measured / true."""
+
+    s: float = 1.0
+    name: ClassVar[str] = "lean_rate_gyro_scale"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.2, 5.0)})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.8, 1.2)})
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"s": 1.0})
+
+
+@dataclass(frozen=True)
+class SpeedSensorCalibration(Effect):
+    """Wheel speed sensor: ``v_measured = slope v_true + offset`` (offset m/s)."""
+
+    slope: float = 1.0
+    offset: float = 0.0
+    name: ClassVar[str] = "speed_sensor_calibration"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"slope": (0.5, 2.0), "offset": (-2.0, 2.0)})
+    # the thesis's treadmill calibration: slope 1.06619, offset -0.12762 m/s
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"slope": (0.9, 1.15), "offset": (-0.3, 0.3)})
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"slope": 1.0, "offset": 0.0})
+
+
+@dataclass(frozen=True)
+class ControlDelay(Effect):
+    """Transport delay ``tau`` s between sampling the sensors and the motor applying the command."""
+
+    tau: float = 0.0
+    name: ClassVar[str] = "control_delay"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.0, 0.1)})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.005, 0.015)})  # a 100 Hz loop
+    NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"tau": 0.0})
+    LINEAR: ClassVar[bool] = False
+
+
+#: hard limits and plausible relative ranges of a parameter error (relative to the nominal value)
+PARAMETER_ERROR_RELATIVE_BOUNDS: Range = (0.05, 20.0)
+PARAMETER_ERROR_RELATIVE_PRIOR: Range = (0.5, 2.0)
+
+
+@dataclass(frozen=True)
+class ParameterError(Effect):
+    """The true plant has ``parameter = value`` (SI units); the gains stay designed from nominal.
+
+    Bounds and prior are relative to the nominal value (see :meth:`bounds_for`); the absolute
+    range of the parameter itself is checked by :class:`~refbike.dynamics.parameters.ParameterSet`.
+    """
+
+    parameter: str = "IBxx"
+    value: float = 0.0
+    name: ClassVar[str] = "parameter_error"
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.value, (int, float)) and math.isfinite(self.value)):
+            raise ValueError(f"parameter_error.{self.parameter}: must be a finite number, got {self.value!r}")
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        return {self.parameter: float(self.value)}
+
+    def bounds_for(self, nominal: ParameterSet) -> dict[str, Range]:
+        """Hard limits of ``value`` given the nominal plant (magnitude 0.05x to 20x nominal)."""
+        return {self.parameter: _relative(nominal[self.parameter], PARAMETER_ERROR_RELATIVE_BOUNDS)}
+
+    def prior_for(self, nominal: ParameterSet) -> dict[str, Range]:
+        """Plausible range of ``value`` given the nominal plant (0.5x to 2x nominal)."""
+        return {self.parameter: _relative(nominal[self.parameter], PARAMETER_ERROR_RELATIVE_PRIOR)}
+
+    @property
+    def bounds(self) -> Mapping[str, Range]:
+        raise TypeError("parameter_error: bounds depend on the nominal plant; use bounds_for(nominal)")
+
+    @property
+    def prior(self) -> Mapping[str, Range]:
+        raise TypeError("parameter_error: the prior depends on the nominal plant; use prior_for(nominal)")
+
+
+def _relative(nominal: float, factors: Range) -> Range:
+    lo, hi = sorted((nominal * factors[0], nominal * factors[1]))
+    return (lo, hi)
+
+
+@dataclass(frozen=True)
+class TireLateralSlip(Effect):
+    """Tyre lateral slip with a first-order relaxation.
+
+    ``relaxation_length`` m, ``cornering_stiffness`` 1/rad (normalised by the normal load:
+    0.15-0.35 per degree = 8.6-20 per rad).
+    """
+
+    relaxation_length: float = 0.2
+    cornering_stiffness: float = 14.0
+    name: ClassVar[str] = "tire_lateral_slip"
+    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType(
+        {"relaxation_length": (0.0, 1.0), "cornering_stiffness": (1.0, 60.0)})
+    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType(
+        {"relaxation_length": (0.175, 0.3), "cornering_stiffness": (0.15 * 180 / math.pi, 0.35 * 180 / math.pi)})
+    LINEAR: ClassVar[bool] = False
+
+
+EFFECT_TYPES: Mapping[str, type[Effect]] = MappingProxyType({cls.name: cls for cls in (
+    SteerViscousFriction, SteerCoulombFriction, MotorTorqueGain, ForkEncoderScale, LeanRateGyroScale,
+    SpeedSensorCalibration, ControlDelay, ParameterError, TireLateralSlip)})
+
+
+def make_effect(name: str, parameters: Mapping[str, float]) -> Effect:
+    """Build an effect from the contract's ``{"effect": name, "parameters": {...}}`` form.
+
+    Examples
+    --------
+    >>> make_effect("parameter_error", {"IBxx": 2.0}).parameters
+    {'IBxx': 2.0}
+    """
+    if name not in EFFECT_TYPES:
+        raise ValueError(f"effect: unknown {name!r} (known: {', '.join(EFFECT_TYPES)})")
+    if name == "parameter_error":
+        if len(parameters) != 1:
+            raise ValueError(f"parameter_error: needs exactly one parameter, got {dict(parameters)}")
+        (key, value), = parameters.items()
+        return ParameterError(parameter=key, value=float(value))
+    cls = EFFECT_TYPES[name]
+    unknown = set(parameters) - set(cls.BOUNDS)
+    if unknown:
+        raise ValueError(f"{name}: unknown parameter(s) {sorted(unknown)} (known: {', '.join(cls.BOUNDS)})")
+    return cls(**{k: float(v) for k, v in parameters.items()})
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """All effects of a hypothesis folded into one set of numbers (neutral = nominal model).
+
+    Attributes
+    ----------
+    plant_changes : dict of str to float
+        True-plant parameter values that differ from nominal (SI units).
+    viscous : float
+        Added steer viscous friction, N m s/rad.
+    coulomb : float
+        Coulomb steer friction, N m.
+    motor_gain : float
+        Applied / commanded fork torque.
+    fork_scale, gyro_scale : float
+        Measured / true fork angle (and rate) and lean rate.
+    speed_slope, speed_offset : float
+        ``v_measured = slope v + offset`` (offset m/s).
+    delay : float
+        Command transport delay, s.
+    """
+
+    plant_changes: Mapping[str, float] = field(default_factory=dict)
+    viscous: float = 0.0
+    coulomb: float = 0.0
+    motor_gain: float = 1.0
+    fork_scale: float = 1.0
+    gyro_scale: float = 1.0
+    speed_slope: float = 1.0
+    speed_offset: float = 0.0
+    delay: float = 0.0
+
+    @property
+    def sensor_scale(self) -> NDArray[np.float64]:
+        """Measured / true per state ``[phi, delta, phidot, deltadot]``."""
+        return np.array([1.0, self.fork_scale, self.gyro_scale, self.fork_scale])
+
+    def measured_speed(self, v: ArrayLike) -> NDArray[np.float64]:
+        """Speed the gains are scheduled on, m/s."""
+        return self.speed_slope * np.asarray(v, dtype=float) + self.speed_offset
+
+    def true_plant(self, nominal: ParameterSet) -> ParameterSet:
+        """The bicycle as it really is."""
+        if not self.plant_changes:
+            return nominal
+        return nominal.with_values(self.plant_changes, name=f"{nominal.name} with parameter errors")
+
+
+def perturbation(effects: Sequence[Effect]) -> Perturbation:
+    """Fold effects into one :class:`Perturbation` (repeated kinds combine: frictions add, scales multiply).
+
+    Raises
+    ------
+    NotImplementedError
+        For ``tire_lateral_slip`` (no model yet).
+    """
+    changes: dict[str, float] = {}
+    out: dict[str, float] = dict(viscous=0.0, coulomb=0.0, motor_gain=1.0, fork_scale=1.0, gyro_scale=1.0,
+                                 speed_slope=1.0, speed_offset=0.0, delay=0.0)
+    for e in effects:
+        if isinstance(e, SteerViscousFriction):
+            out["viscous"] += e.c
+        elif isinstance(e, SteerCoulombFriction):
+            out["coulomb"] += e.tau
+        elif isinstance(e, MotorTorqueGain):
+            out["motor_gain"] *= e.k
+        elif isinstance(e, ForkEncoderScale):
+            out["fork_scale"] *= e.s
+        elif isinstance(e, LeanRateGyroScale):
+            out["gyro_scale"] *= e.s
+        elif isinstance(e, SpeedSensorCalibration):
+            out["speed_offset"] = e.slope * out["speed_offset"] + e.offset
+            out["speed_slope"] *= e.slope
+        elif isinstance(e, ControlDelay):
+            out["delay"] += e.tau
+        elif isinstance(e, ParameterError):
+            changes[e.parameter] = float(e.value)
+        elif isinstance(e, TireLateralSlip):
+            raise NotImplementedError("tire_lateral_slip: needs tyre states in the plant; not modelled yet")
+        else:
+            raise TypeError(f"effects: {e!r} is not an Effect")
+    return Perturbation(plant_changes=MappingProxyType(changes), **out)
+
+
+@dataclass(frozen=True)
+class EffectLoop:
+    """The linear closed loop with the linear effects of a :class:`Perturbation`.
+
+    ``x' = (A_true - b c e4' + k b F(v_m) S) x + B [[1, 0], k G(v_m)] [T_phi, T_hand]`` with ``S``
+    the sensor scales and ``v_m`` the measured speed. Same interface as
+    :class:`~refbike.dynamics.closed_loop.ClosedLoop` (``matrices``, call), so
+    :func:`~refbike.dynamics.closed_loop.frequency_response` and
+    :func:`~refbike.dynamics.modes.eigen_sweep` accept it. Coulomb friction and delay are ignored
+    here (``strict=True`` refuses them instead).
+
+    Attributes
+    ----------
+    nominal : ParameterSet
+        The model the controller was designed from.
+    controller : Controller
+        Gains designed from ``nominal`` (e.g. ``SilOnly`` or ``ModelMatching(nominal, ...)``).
+    perturbation : Perturbation
+    strict : bool
+    """
+
+    nominal: ParameterSet
+    controller: Controller
+    perturbation: Perturbation = field(default_factory=Perturbation)
+    strict: bool = False
+
+    def __post_init__(self) -> None:
+        p = self.perturbation
+        if self.strict and (p.coulomb != 0.0 or p.delay != 0.0):
+            raise ValueError("EffectLoop: Coulomb friction and delay are not linear; use the simulator")
+        object.__setattr__(self, "_true", p.true_plant(self.nominal))
+
+    @property
+    def true_plant(self) -> ParameterSet:
+        """The plant with the parameter errors applied."""
+        return self._true  # type: ignore[attr-defined,no-any-return]
+
+    def matrices(self, speeds: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(A_cl (n, 4, 4), B_cl (n, 4, 2))`` at true speeds (m/s), input ``[T_phi, T_hand]``."""
+        p = self.perturbation
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        A, B = state_space(self.true_plant, v)
+        F, G = self.controller.gains(p.measured_speed(v))
+        row = p.motor_gain * F * p.sensor_scale
+        row[:, 3] -= p.viscous
+        b = B[..., :, 1:2]
+        A_cl = A + b * row[..., None, :]
+        mix = np.zeros(G.shape[:-1] + (2, 2))
+        mix[..., 0, 0] = 1.0
+        mix[..., 1, :] = p.motor_gain * G
+        return A_cl, B @ mix
+
+    def __call__(self, speeds: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self.matrices(speeds)[0]
