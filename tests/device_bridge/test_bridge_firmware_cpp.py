@@ -1,0 +1,69 @@
+"""The firmware reference library, compiled with g++ on the host, against the Python vectors."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import device_bridge
+from device_bridge.vectors import generate_vectors, write_vectors
+
+FIRMWARE = Path(device_bridge.__file__).parent / "firmware"
+GXX = shutil.which("g++")
+needs_gxx = pytest.mark.skipif(GXX is None, reason="g++ is not installed: cannot build device_bridge/firmware on this host")
+
+
+def test_committed_vectors_match_the_codec() -> None:
+    """Firmware developers without Python use the committed file: it must not drift."""
+    committed = (FIRMWARE / "test" / "vectors.txt").read_text(encoding="ascii").splitlines()
+    assert committed == generate_vectors(), "regenerate with: python -m device_bridge.vectors device_bridge/firmware/test/vectors.txt"
+
+
+@pytest.fixture(scope="module")
+def firmware_test_binary(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    build = tmp_path_factory.mktemp("firmware-build")
+    objects = []
+    for source in sorted((FIRMWARE / "src" / "refbike_fw").glob("*.cpp")):
+        obj = build / (source.stem + ".o")
+        # The library builds under the Teensy's constraints: no exceptions, no RTTI, no warnings.
+        subprocess.run(
+            [GXX, "-std=c++17", "-O2", "-Wall", "-Wextra", "-Werror", "-fno-exceptions", "-fno-rtti",
+             f"-I{FIRMWARE / 'src'}", "-c", str(source), "-o", str(obj)],
+            check=True, capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        objects.append(str(obj))
+    binary = build / "test_firmware"
+    subprocess.run(
+        [GXX, "-std=c++17", "-O1", f"-I{FIRMWARE / 'src'}", str(FIRMWARE / "test" / "test_firmware.cpp"), *objects, "-o", str(binary)],
+        check=True, capture_output=True, text=True, timeout=120,
+    )
+    return binary
+
+
+@needs_gxx
+def test_firmware_library_passes_on_the_python_vectors(firmware_test_binary: Path, tmp_path: Path) -> None:
+    vectors = write_vectors(tmp_path / "vectors.txt")
+    run = subprocess.run([str(firmware_test_binary), str(vectors)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "0 failures" in run.stdout
+    for kind in ("crc32", "cobs", "frame", "reject", "push", "interp", "torque"):
+        assert f"{kind} vectors: 0" not in run.stdout
+
+
+@needs_gxx
+def test_firmware_tests_fail_on_a_wrong_vector(firmware_test_binary: Path, tmp_path: Path) -> None:
+    lines = generate_vectors()
+    index = next(k for k, line in enumerate(lines) if line.startswith("interp "))
+    fields = lines[index].split()
+    fields[2] = repr(float(fields[2]) + 0.5)  # F1 off by 0.5 N m/rad
+    lines[index] = " ".join(fields)
+    crc_index = next(k for k, line in enumerate(lines) if line.startswith("crc32 31323334"))
+    lines[crc_index] = lines[crc_index][:-1] + ("0" if lines[crc_index][-1] != "0" else "1")
+    bad = tmp_path / "bad.txt"
+    bad.write_text("\n".join(lines) + "\n", encoding="ascii")
+    run = subprocess.run([str(firmware_test_binary), str(bad)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1
+    assert "2 failures" in run.stdout
