@@ -1,0 +1,136 @@
+"""Transport and push against the simulated bike (in-process, loopback socket)."""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+
+from conftest import random_table
+from device_bridge.errors import DeviceNack, LinkLost, LinkTimeout, PushError, SchemaMismatch
+from device_bridge.framing import crc32
+from device_bridge.messages import NackCode, Rollback, StatusReply, StatusRequest
+from device_bridge.push import PushOutcome, PushProgress, connect, push_table, read_status, rollback
+from device_bridge.simbike import BikeServer, SimulatedFirmware
+from device_bridge.simbike.table_store import TableStore
+from device_bridge.transport import SerialTransport
+
+
+def _transport(server: BikeServer, **options) -> SerialTransport:
+    options.setdefault("baudrate", None)
+    options.setdefault("reply_timeout", 0.1)
+    return SerialTransport(server.url, **options)
+
+
+@pytest.mark.parametrize(("chunk_size", "window"), [(240, 3), (17, 1), (64, 8)])
+def test_push_activates_and_reports_progress(bike_server: BikeServer, rng, chunk_size: int, window: int) -> None:
+    table = random_table(rng, 40)
+    progress: list[PushProgress] = []
+    with _transport(bike_server) as transport:
+        result = push_table(transport, table, who="alice", progress=progress.append, chunk_size=chunk_size, window=window)
+        status = read_status(transport)
+    assert result.outcome is PushOutcome.ACTIVATED and result.ok and result.verified, result
+    assert result.who == "alice" and result.table_hash == table.content_hash and result.n_rows == 40
+    assert status.active_crc == crc32(table.to_image()) == result.active_crc_after
+    assert bike_server.firmware.store.active.table == table
+    fractions = [p.fraction for p in progress]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0 and progress[-1].stage == "done"
+    assert [p.stage for p in progress if p.stage == "stage"] and progress[-2].bytes_done == 40 * 28
+    assert result.to_dict()["outcome"] == "activated"
+
+
+def test_rollback_swaps_back_to_the_previous_table(bike_server: BikeServer, rng) -> None:
+    first, second = random_table(rng, 5), random_table(rng, 7)
+    with _transport(bike_server) as transport:
+        with pytest.raises(DeviceNack) as refused:
+            rollback(transport)
+        assert refused.value.code == NackCode.NO_PREVIOUS
+        assert push_table(transport, first, who="t").ok and push_table(transport, second, who="t").ok
+        assert rollback(transport) == crc32(first.to_image())
+        status = read_status(transport)
+    assert (status.active_rows, status.previous_rows) == (5, 7)
+    assert bike_server.firmware.store.active.table == first
+
+
+class _BitRotStore(TableStore):
+    """Staging RAM that flips a bit in what it stores: only the read-back CRC can notice."""
+
+    def write(self, transfer_id: int, offset: int, data: bytes) -> int:
+        data = bytearray(data)
+        data[0] ^= 0x08
+        return super().write(transfer_id, offset, bytes(data))
+
+
+def test_corruption_inside_the_device_fails_verify_and_keeps_the_previous_table(bike_server: BikeServer, rng) -> None:
+    good, next_table = random_table(rng, 6), random_table(rng, 6)
+    with _transport(bike_server) as transport:
+        assert push_table(transport, good, who="t").ok
+        firmware = bike_server.firmware
+        firmware.store = _BitRotStore(active=firmware.store.active, previous=firmware.store.previous)
+        result = push_table(transport, next_table, who="t")
+        with pytest.raises(PushError) as raised:
+            push_table(transport, next_table, who="t", raise_on_failure=True)
+    assert result.outcome is PushOutcome.FAILED and not result.verified
+    assert "read-back CRC" in result.reason
+    assert result.active_crc_after == result.active_crc_before == crc32(good.to_image())
+    assert raised.value.result.outcome is PushOutcome.FAILED
+    assert firmware.store.active.table == good
+
+
+def test_schema_mismatch_is_refused_before_anything_is_staged(bike_server: BikeServer, rng, monkeypatch) -> None:
+    import device_bridge.push as push_module
+
+    with _transport(bike_server) as transport:
+        monkeypatch.setattr(push_module, "TABLE_SCHEMA_ID", 2)
+        with pytest.raises(DeviceNack) as refused:
+            connect(transport)
+        assert refused.value.code == NackCode.SCHEMA_MISMATCH
+        result = push_table(transport, random_table(rng, 3), who="t")
+    assert result.outcome is PushOutcome.FAILED and result.error_type == "DeviceNack"
+    assert bike_server.firmware.store.active is None and bike_server.firmware.store.transfer_id == 0
+    monkeypatch.undo()
+    assert issubclass(SchemaMismatch, Exception)
+
+
+def test_request_to_a_silent_peer_times_out_after_the_retries() -> None:
+    # loop:// echoes our own requests back: no reply ever arrives.
+    transport = SerialTransport("loop://", baudrate=None, reply_timeout=0.01, retries=2)
+    with transport, pytest.raises(LinkTimeout):
+        transport.request(StatusRequest(), StatusReply)
+    assert transport.stats.retries == 2 and transport.stats.timeouts == 3
+
+
+def test_unreachable_port_raises_link_lost() -> None:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]  # closed again when the block ends: nobody listens
+    transport = SerialTransport(f"socket://127.0.0.1:{port}", baudrate=None, reconnect_attempts=1, reconnect_delay=0.001)
+    with pytest.raises(LinkLost):
+        transport.request(Rollback(), StatusReply)
+
+
+def test_a_reboot_mid_push_fails_it_and_the_table_from_flash_survives(bike_server: BikeServer, rng) -> None:
+    first, second = random_table(rng, 4), random_table(rng, 60)
+    with _transport(bike_server) as transport:
+        assert push_table(transport, first, who="t").ok
+        firmware = bike_server.firmware
+
+        def reboot_midway(progress: PushProgress) -> None:
+            if progress.stage == "stage" and progress.bytes_done >= 240 and firmware.store.state != 0:
+                firmware.boot()
+
+        result = push_table(transport, second, who="t", progress=reboot_midway, chunk_size=120, window=1)
+    assert result.outcome is PushOutcome.FAILED and "NO_TRANSFER" in result.reason
+    assert firmware.store.active.table == first and firmware.boot_count == 2
+
+
+def test_pushes_over_a_pty(rng) -> None:
+    firmware = SimulatedFirmware(None, seed=5)
+    with BikeServer(firmware, "pty", baudrate=None) as server:
+        assert server.url.startswith("/dev/")
+        with SerialTransport(server.url, baudrate=None, reply_timeout=0.2) as transport:
+            results = [push_table(transport, random_table(rng, n), who="pty") for n in (1, 9, 120)]
+    assert [r.outcome for r in results] == [PushOutcome.ACTIVATED] * 3
+    assert firmware.store.active.table.n_rows == 120
+    assert np.isfinite(results[-1].duration_s)
