@@ -134,3 +134,17 @@ def test_pushes_over_a_pty(rng) -> None:
     assert [r.outcome for r in results] == [PushOutcome.ACTIVATED] * 3
     assert firmware.store.active.table.n_rows == 120
     assert np.isfinite(results[-1].duration_s)
+
+
+def test_paced_link_really_takes_the_wire_time(rng) -> None:
+    """The benchmark's throttle is honest: a push cannot beat the bytes' time at 115200 baud."""
+    from device_bridge.transport import wire_time
+
+    table = random_table(rng, 60)
+    firmware = SimulatedFirmware(None, seed=6)
+    with BikeServer(firmware, baudrate=115200, loop_hz=0) as server, SerialTransport(server.url, baudrate=115200) as transport:
+        result = push_table(transport, table, who="pace")
+        sent = transport.stats.bytes_sent
+    assert result.ok
+    assert result.duration_s >= wire_time(sent, 115200)
+    assert result.duration_s <= 3 * wire_time(len(table.to_image()), 115200)
