@@ -368,7 +368,8 @@ def push_table(
         retries=transport.stats.retries - retries0,
         reconnects=transport.stats.reconnects - reconnects0,
     )
-    push.report("done", len(push.image)) if result.ok else None
+    if result.ok:
+        push.report("done", len(push.image))
     if raise_on_failure and not result.ok:
         raise PushError(f"push {outcome.value}: {reason}", result)
     return result

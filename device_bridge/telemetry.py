@@ -35,9 +35,35 @@ __all__ = [
     "TeensyLogWriter",
     "FramedTelemetryRecorder",
     "CsvStreamRecorder",
+    "trial_file_name",
 ]
 
 TEENSY_HEADER = ",".join(TELEMETRY_COLUMNS)
+
+
+def trial_file_name(kind: str, table_on: bool, speed_mps: float, frequency_hz: float | None = None) -> str:
+    """The thesis's file-name convention, which carries what the log itself does not.
+
+    ``eigen_{mm|normal}_sil6.5n2_{speed}kph.log`` for impulse trials and
+    ``bode_{mm|normal}_{speed}mps_{f}Hz.log`` for sine trials (``mm``: gain table on).
+
+    Parameters
+    ----------
+    kind : {"impulse", "sine"}
+    table_on : bool
+        Model matching (the gain table) on, or SIL only.
+    speed_mps : float
+        Treadmill speed, m/s.
+    frequency_hz : float, optional
+        Sine frequency, Hz (sine trials only).
+    """
+    controller = "mm" if table_on else "normal"
+    if kind == "impulse":
+        return f"eigen_{controller}_sil6.5n2_{round(speed_mps * 3.6, 2):g}kph.log"
+    if kind == "sine" and frequency_hz is not None:
+        hz = f"{frequency_hz:.2f}".rstrip("0")
+        return f"bode_{controller}_{round(speed_mps, 2):g}mps_{hz}{'0' if hz.endswith('.') else ''}Hz.log"
+    raise ValueError(f"kind must be 'impulse', or 'sine' with a frequency; got {kind!r}, {frequency_hz!r}")
 
 
 def format_teensy_row(values: Sequence[float]) -> str:

@@ -148,3 +148,29 @@ def test_paced_link_really_takes_the_wire_time(rng) -> None:
     assert result.ok
     assert result.duration_s >= wire_time(sent, 115200)
     assert result.duration_s <= 3 * wire_time(len(table.to_image()), 115200)
+
+
+class _DiesAfterActivate(SimulatedFirmware):
+    """Executes ACTIVATE, then its link goes silent for good (cable cut at the worst moment)."""
+
+    mute = False
+
+    def receive(self, data: bytes) -> list[bytes]:
+        replies = super().receive(data)
+        if self.mute:
+            return []
+        if self.store.last_activated_transfer:
+            self.mute = True
+            return []
+        return replies
+
+
+def test_link_lost_right_after_activate_is_reported_unconfirmed(rng) -> None:
+    table = random_table(rng, 8)
+    firmware = _DiesAfterActivate(None, seed=8)
+    with BikeServer(firmware, baudrate=None, loop_hz=0) as server:
+        with SerialTransport(server.url, baudrate=None, reply_timeout=0.02, retries=2) as transport:
+            result = push_table(transport, table, who="t")
+    assert result.outcome is PushOutcome.UNCONFIRMED and not result.ok
+    assert result.verified and result.active_crc_after is None and "LinkTimeout" in result.reason
+    assert firmware.store.active.table == table  # what the bike really runs: the new table, whole

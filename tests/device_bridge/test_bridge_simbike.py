@@ -161,3 +161,29 @@ def test_command_line_csv_mode_is_recorded_in_the_teensy_format(tmp_path: Path) 
 def test_bad_fault_spec_is_reported() -> None:
     run = subprocess.run([sys.executable, "-m", "device_bridge.simbike", "--pty", "--faults", "gremlins=1"], capture_output=True, text=True, timeout=30)
     assert run.returncode == 2 and "gremlins" in run.stderr
+
+
+def test_recorded_impulse_trial_shows_the_sampled_weave(tmp_path: Path) -> None:
+    """Analyse a recorded simulated trial as the thesis did a real one: the lean rate after a push
+    oscillates at the weave frequency of the (sampled) plant + SIL loop."""
+    from device_bridge.telemetry import FramedTelemetryRecorder, trial_file_name
+
+    speed = 4.0
+    expected = _closed_loop_weave(SimulatedBicycle(), speed)
+    firmware = SimulatedFirmware(SimulatedBicycle(speed=speed), seed=4)
+    with BikeServer(firmware, baudrate=115200) as server, SerialTransport(server.url) as transport:
+        recorder = FramedTelemetryRecorder(transport)
+        recorder.start(tmp_path / trial_file_name("impulse", False, speed))
+        transport.request(Perturb(PerturbationKind.IMPULSE, 8.0, 0.0, 0.05), Ack)
+        time.sleep(1.2)
+        path = recorder.stop()
+    assert path.name == "eigen_normal_sil6.5n2_14.4kph.log"
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    start = int(np.flatnonzero(data[:, 7])[-1]) + 1  # first row after the push
+    lean_rate = data[start : start + 100, 3]
+    crossings = np.flatnonzero(np.diff(np.sign(lean_rate)) != 0)
+    assert len(crossings) >= 3
+    half_period = np.mean(np.diff(crossings)) * 0.01
+    assert np.pi / half_period == pytest.approx(expected.imag, rel=0.06)
+    peaks = np.abs(lean_rate[: crossings[2]])
+    assert peaks[: crossings[0] + 1].max() > np.abs(lean_rate[crossings[1] : crossings[2] + 1]).max()  # it decays

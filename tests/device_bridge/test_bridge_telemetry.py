@@ -42,3 +42,17 @@ def test_parse_rejects_header_and_garbled_lines() -> None:
     assert parse_teensy_row(",".join(["1.5"] * 13)) == (1.5,) * 13
     with pytest.raises(ProtocolError):
         format_teensy_row([1.0] * 12)
+
+
+def test_trial_file_names_follow_the_thesis_convention() -> None:
+    from device_bridge.telemetry import trial_file_name
+
+    assert trial_file_name("impulse", True, 3.0) == "eigen_mm_sil6.5n2_10.8kph.log"
+    assert trial_file_name("impulse", False, 2.5) == "eigen_normal_sil6.5n2_9kph.log"
+    assert trial_file_name("sine", True, 4.0, 1.0) == "bode_mm_4mps_1.0Hz.log"
+    assert trial_file_name("sine", False, 4.0, 2.05) == "bode_normal_4mps_2.05Hz.log"
+    if RECORDINGS.exists():
+        names = {p.name for p in RECORDINGS.glob("*/*.log")}
+        assert {trial_file_name("impulse", on, v) for on in (True, False) for v in (1.5, 2, 2.5, 3, 3.5, 4, 4.5, 5)} <= names
+    with pytest.raises(ValueError):
+        trial_file_name("sine", True, 4.0)
