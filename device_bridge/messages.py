@@ -39,6 +39,8 @@ __all__ = [
     "TelemetryControl",
     "Perturb",
     "SimSetSpeed",
+    "SimFault",
+    "SimInjectFault",
     "Ack",
     "Nack",
     "Telemetry",
@@ -78,6 +80,7 @@ class MessageType(IntEnum):
     TELEMETRY_CONTROL = 0x09
     PERTURB = 0x0A
     SIM_SET_SPEED = 0x70
+    SIM_INJECT_FAULT = 0x71
     ACK = 0x80
     HELLO_REPLY = 0x81
     STATUS_REPLY = 0x82
@@ -321,6 +324,29 @@ class SimSetSpeed(Message):
     speed: float
 
 
+class SimFault(IntEnum):
+    """What SIM_INJECT_FAULT does: act once now, or set a per-byte / per-request probability."""
+
+    REBOOT_NOW = 1
+    DISCONNECT_NOW = 2
+    DROP_BYTE = 3
+    FLIP_BYTE = 4
+    DISCONNECT = 5
+    REBOOT = 6
+    SLOW_REPLY = 7
+    SLOW_REPLY_SECONDS = 8
+
+
+@dataclass(frozen=True)
+class SimInjectFault(Message):
+    """Simulator only: inject a fault (``SimFault``); ``value`` is the probability or seconds."""
+
+    TYPE = MessageType.SIM_INJECT_FAULT
+    FORMAT = "<Bf"
+    fault: int
+    value: float = 0.0
+
+
 @dataclass(frozen=True)
 class Ack(Message):
     """Generic success; ``value`` is request-specific (ACTIVATE/ROLLBACK: the active CRC)."""
@@ -374,6 +400,7 @@ _BY_TYPE: dict[int, type[Message]] = {
     for cls in (
         Hello, HelloReply, StatusRequest, StatusReply, StageBegin, StageChunk, StageAck, Verify,
         VerifyReply, Activate, Rollback, SetController, TelemetryControl, Perturb, SimSetSpeed,
+        SimInjectFault,
         Ack, Nack, Telemetry, BootNotice,
     )
 }  # fmt: skip

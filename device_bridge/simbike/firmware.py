@@ -8,6 +8,7 @@ injects faults; tests can also drive this class directly.
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from device_bridge.framing import Frame, FrameDecoder, encode_frame
@@ -28,6 +29,7 @@ from device_bridge.messages import (
     Perturb,
     Rollback,
     SetController,
+    SimInjectFault,
     SimSetSpeed,
     StageAck,
     StageBegin,
@@ -78,6 +80,7 @@ class SimulatedFirmware:
         self.rng = random.Random(seed)
         self.activations: list[bytes] = []  # every image ever swapped in, across reboots
         self.boot_count = 0
+        self.fault_handler: Callable[[int, float], bool] | None = None  # set by the link server
         self.boot()
 
     def boot(self) -> bytes:
@@ -162,6 +165,10 @@ class SimulatedFirmware:
                 raise StoreRefusal(NackCode.UNSUPPORTED)
             self.bicycle.set_speed(request.speed)
             return Ack(MessageType.SIM_SET_SPEED, 0)
+        if isinstance(request, SimInjectFault):
+            if self.fault_handler is None or not self.fault_handler(request.fault, request.value):
+                raise StoreRefusal(NackCode.UNSUPPORTED, request.fault)
+            return Ack(MessageType.SIM_INJECT_FAULT, request.fault)
         raise StoreRefusal(NackCode.UNSUPPORTED)
 
     def status(self) -> StatusReply:

@@ -13,9 +13,10 @@ import select
 import socket
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
+from device_bridge.messages import SimFault
 from device_bridge.simbike.firmware import SimulatedFirmware
 from device_bridge.telemetry import TEENSY_HEADER, format_teensy_row
 
@@ -125,6 +126,8 @@ class BikeServer:
         self._tx: list[tuple[float, bytes]] = []
         self._rx_clock = self._tx_clock = 0.0
         self._deaf_until = 0.0
+        self._pending_fault: SimFault | None = None  # one-shot faults act after their ACK leaves
+        firmware.fault_handler = self._on_fault_request
         if endpoint == "pty":
             self._master_fd, self._slave_fd = os.openpty()
             self._set_raw(self._slave_fd)
@@ -191,11 +194,31 @@ class BikeServer:
                     self._read(item, now)
             self._release_rx(now)
             self._release_tx(now)
+            if self._pending_fault is not None and not self._tx:
+                fault, self._pending_fault = self._pending_fault, None
+                self._reboot() if fault == SimFault.REBOOT_NOW else self._disconnect()
             if self.loop_period and now >= next_tick:
                 self._tick()
                 next_tick += self.loop_period
                 if now - next_tick > 0.5:  # fell far behind (debugger, overloaded CI): resync
                     next_tick = now + self.loop_period
+
+    _PROBABILITIES = {
+        SimFault.DROP_BYTE: "drop_byte", SimFault.FLIP_BYTE: "flip_byte", SimFault.DISCONNECT: "disconnect",
+        SimFault.REBOOT: "reboot", SimFault.SLOW_REPLY: "slow_reply", SimFault.SLOW_REPLY_SECONDS: "slow_reply_s",
+    }  # fmt: skip
+
+    def _on_fault_request(self, fault: int, value: float) -> bool:
+        """SIM_INJECT_FAULT from the host; False refuses it."""
+        if fault in (SimFault.REBOOT_NOW, SimFault.DISCONNECT_NOW):
+            self._pending_fault = SimFault(fault)
+            return True
+        name = self._PROBABILITIES.get(fault)  # type: ignore[call-overload]
+        limit = 10.0 if fault == SimFault.SLOW_REPLY_SECONDS else 1.0
+        if name is None or not 0.0 <= value <= limit:
+            return False
+        self.faults = replace(self.faults, **{name: float(value)})
+        return True
 
     def _accept(self) -> None:
         assert self._listener is not None

@@ -118,6 +118,7 @@ MESSAGES = [
     m.TelemetryControl(1),
     m.Perturb(2, 1.5, 1.25, 10.0),
     m.SimSetSpeed(3.5),
+    m.SimInjectFault(3, 0.25),
     m.Ack(0x06, 0xCAFEBABE),
     m.Nack(0x04, 5, 480),
     m.Telemetry(99, tuple(float(k) / 4 for k in range(13))),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import time
 
 import numpy as np
 import pytest
@@ -174,3 +175,23 @@ def test_link_lost_right_after_activate_is_reported_unconfirmed(rng) -> None:
     assert result.outcome is PushOutcome.UNCONFIRMED and not result.ok
     assert result.verified and result.active_crc_after is None and "LinkTimeout" in result.reason
     assert firmware.store.active.table == table  # what the bike really runs: the new table, whole
+
+
+def test_faults_injected_on_request_over_the_protocol(rng) -> None:
+    from device_bridge.messages import Ack, SimFault, SimInjectFault
+
+    firmware = SimulatedFirmware(None, seed=9)
+    with BikeServer(firmware, baudrate=None, loop_hz=0) as server:
+        with SerialTransport(server.url, baudrate=None, reply_timeout=0.05) as transport:
+            boot_id = read_status(transport).boot_id
+            transport.request(SimInjectFault(SimFault.REBOOT_NOW), Ack)
+            time.sleep(0.05)
+            assert read_status(transport).boot_id != boot_id and server.counts.reboots == 1
+            transport.request(SimInjectFault(SimFault.DISCONNECT_NOW), Ack)
+            time.sleep(0.05)
+            assert push_table(transport, random_table(rng, 3), who="t").ok  # reconnects by itself
+            assert server.counts.disconnects == 1 and transport.stats.reconnects >= 1
+            transport.request(SimInjectFault(SimFault.FLIP_BYTE, 0.01), Ack)
+            assert server.faults.flip_byte == pytest.approx(0.01)
+            with pytest.raises(DeviceNack):
+                transport.request(SimInjectFault(SimFault.DROP_BYTE, 2.0), Ack)
