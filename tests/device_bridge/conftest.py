@@ -1,4 +1,4 @@
-"""Fixtures of the device-bridge tests: small random gain tables and a simulated bike server."""
+"""Fixtures of the device-bridge tests: a random generator and a simulated bike server."""
 
 from __future__ import annotations
 
@@ -8,13 +8,6 @@ import numpy as np
 import pytest
 
 from device_bridge.simbike import BikeServer, FaultPlan, SimulatedBicycle, SimulatedFirmware
-from device_bridge.table import GainTable
-
-
-def random_table(rng: np.random.Generator, n_rows: int) -> GainTable:
-    """A valid table with random gains (speeds strictly increasing from 0.5 m/s)."""
-    speeds = 0.5 + np.cumsum(rng.uniform(0.05, 1.0, n_rows))
-    return GainTable(speeds, rng.normal(0.0, 20.0, (n_rows, 4)), rng.normal(0.0, 1.0, (n_rows, 2)))
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ from collections import Counter
 
 import numpy as np
 
-from conftest import random_table
+from bridge_helpers import random_table
 from device_bridge.push import PushOutcome, push_table
 from device_bridge.simbike import BikeServer, FaultPlan, SimulatedBicycle, SimulatedFirmware
 from device_bridge.transport import SerialTransport

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import random_table
+from bridge_helpers import random_table
 from device_bridge.errors import DeviceNack, LinkLost, LinkTimeout, PushError, SchemaMismatch
 from device_bridge.framing import crc32
 from device_bridge.messages import NackCode, Rollback, StatusReply, StatusRequest
