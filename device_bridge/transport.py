@@ -101,6 +101,7 @@ class SerialTransport:
         self.stats = LinkStatistics()
         self.decoder = FrameDecoder()
         self._port: Any = None
+        self._was_open = False  # a later open() is a reconnect
         self._seq = random.randrange(0x10000)
         self._lock = threading.RLock()
 
@@ -117,6 +118,7 @@ class SerialTransport:
                 except (serial.SerialException, OSError, ValueError) as exc:
                     raise LinkLost(f"cannot open {self.url}: {exc}") from exc
                 self.decoder.reset()
+                self._was_open = True
         return self
 
     def close(self) -> None:
@@ -275,8 +277,9 @@ class SerialTransport:
             return
         for attempt in range(max(reconnects_left, 0) + 1):
             try:
+                reopening = self._was_open
                 self.open()
-                if attempt or self.stats.requests > 1:
+                if reopening:
                     self.stats.reconnects += 1
                 return
             except LinkLost:

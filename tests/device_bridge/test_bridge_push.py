@@ -33,6 +33,7 @@ def test_push_activates_and_reports_progress(bike_server: BikeServer, rng, chunk
         status = read_status(transport)
     assert result.outcome is PushOutcome.ACTIVATED and result.ok and result.verified, result
     assert result.who == "alice" and result.table_hash == table.content_hash and result.n_rows == 40
+    assert result.retries == 0 and result.reconnects == 0  # a clean link needs neither
     assert status.active_crc == crc32(table.to_image()) == result.active_crc_after
     assert bike_server.firmware.store.active.table == table
     fractions = [p.fraction for p in progress]
