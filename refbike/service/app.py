@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 from contextlib import asynccontextmanager
 from typing import AsyncIterator
@@ -41,6 +42,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             worker = Worker(sessions, settings.jobs_threads, settings.jobs_poll_seconds)
             worker.start()
         app.state.worker = worker
+        # everything imported so far lives as long as the process: keep it out of the cyclic
+        # collector, whose full passes over it otherwise add tens of ms to random requests
+        gc.collect()
+        gc.freeze()
         try:
             yield
         finally:

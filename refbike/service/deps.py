@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hmac
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from typing import Annotated, Callable
 
 from fastapi import Depends, Request
@@ -27,7 +27,8 @@ def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_db(request: Request) -> Iterator[Session]:
+async def get_db(request: Request) -> AsyncIterator[Session]:
+    """A session for the request. Async (no thread hop): creating and closing it does no waiting I/O."""
     session = request.app.state.sessionmaker()
     try:
         yield session
@@ -46,8 +47,12 @@ def _unauthenticated(detail: str) -> Problem:
     return Problem(401, "Not authenticated", detail, headers={"WWW-Authenticate": "Bearer"})
 
 
-def get_current_user(request: Request, db: SessionDep) -> User:
-    """The user behind the bearer token or the session cookie (with its CSRF check)."""
+async def get_current_user(request: Request, db: SessionDep) -> User:
+    """The user behind the bearer token or the session cookie (with its CSRF check).
+
+    Async on purpose: one indexed read, done inline on the event loop instead of a thread-pool hop
+    (under CPU load every hop waits for the GIL, which multiplied the latency of busy workers).
+    """
     now = utcnow()
     auth = request.headers.get("authorization", "")
     if auth:
@@ -84,7 +89,7 @@ def require(permission: str) -> Callable[[User], User]:
     if permission not in PERMISSIONS:  # pragma: no cover - programming error
         raise KeyError(permission)
 
-    def check(user: CurrentUser) -> User:
+    async def check(user: CurrentUser) -> User:
         if not allowed(user.role, permission):
             roles = ", ".join(sorted(PERMISSIONS[permission]))
             raise Problem(403, "Forbidden", f"role {user.role!r} may not do this (needs one of: {roles})")

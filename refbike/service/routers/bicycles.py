@@ -90,7 +90,7 @@ def restore(bicycle_id: int, body: Restore, user: DesignerUser, db: SessionDep) 
 
 
 @router.get("/{bicycle_id}/eigenvalues", response_model=EigenOut, summary="Open-loop eigenvalues over speed (contract: refbike eig)")
-def eigenvalues(bicycle_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+async def eigenvalues(bicycle_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
                 version: int | None = Query(default=None, ge=1)) -> dict:
     rev = repo.bicycle_revision(db, bicycle_id, version)
     grid = parse_speeds(speeds)

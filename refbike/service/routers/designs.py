@@ -92,6 +92,6 @@ def _reference_eigen(db: Any, rev: DesignRevision, speeds: str) -> dict:
 
 @router.get("/{design_id}/eigenvalues", response_model=EigenOut,
             summary="Eigenvalues of the solved reference bicycle over speed (contract: refbike eig)")
-def eigenvalues(design_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+async def eigenvalues(design_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
                 version: int | None = Query(default=None, ge=1)) -> dict:
     return _reference_eigen(db, repo.design_revision(db, design_id, version), speeds)
