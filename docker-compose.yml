@@ -1,0 +1,67 @@
+# RefBike with PostgreSQL.
+#   POSTGRES_PASSWORD=$(openssl rand -hex 16) docker compose up -d
+#   docker compose run --rm web refbike users create NAME --role admin   # the first admin (prints its password)
+# There is no default password: without POSTGRES_PASSWORD the database container refuses to start.
+# The web service runs `alembic upgrade head` before it serves; background jobs run in `worker`.
+
+x-app: &app
+  build: .
+  image: refbike:latest
+  environment:
+    DATABASE_URL: postgresql+psycopg://refbike:${POSTGRES_PASSWORD:-}@db:5432/refbike
+    REFBIKE_LOG_LEVEL: info
+  depends_on:
+    db:
+      condition: service_healthy
+  restart: unless-stopped
+
+services:
+  db:
+    image: postgres:16
+    environment:
+      POSTGRES_USER: refbike
+      POSTGRES_DB: refbike
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-}
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U refbike -d refbike"]
+      interval: 5s
+      timeout: 5s
+      retries: 10
+      start_period: 10s
+    restart: unless-stopped
+
+  web:
+    <<: *app
+    # migrate first, then serve; background jobs go to the worker service
+    command: ["sh", "-c", "alembic upgrade head && exec refbike serve --host 0.0.0.0 --port 8000 --workers 2 --no-migrate"]
+    environment:
+      DATABASE_URL: postgresql+psycopg://refbike:${POSTGRES_PASSWORD:-}@db:5432/refbike
+      REFBIKE_LOG_LEVEL: info
+      REFBIKE_JOBS_IN_PROCESS: "false"
+      REFBIKE_COOKIE_SECURE: "${REFBIKE_COOKIE_SECURE:-false}"
+    ports:
+      - "127.0.0.1:8000:8000"
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 5
+      start_period: 20s
+
+  worker:
+    <<: *app
+    command: ["python", "-m", "refbike.service.jobs"]
+    environment:
+      DATABASE_URL: postgresql+psycopg://refbike:${POSTGRES_PASSWORD:-}@db:5432/refbike
+      REFBIKE_LOG_LEVEL: info
+      REFBIKE_JOBS_THREADS: "2"
+    depends_on:
+      db:
+        condition: service_healthy
+      web:
+        condition: service_healthy
+
+volumes:
+  pgdata:
