@@ -1,0 +1,147 @@
+"""Background jobs: status, progress, cancel (queued and running), failures, one run per job."""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+
+import pytest
+
+from refbike.service.jobs import JOB_KINDS, JobContext, JobFailed, Worker, job_kind, run_one, submit_job
+from svc_support import BENCHMARK_DOC, Env, make_env
+
+_runs: collections.Counter = collections.Counter()
+_lock = threading.Lock()
+
+
+@job_kind("test_count")
+def _count(ctx: JobContext) -> dict:
+    with _lock:
+        _runs[(ctx.params["tag"], ctx.params["n"])] += 1
+    return {"n": ctx.params["n"]}
+
+
+@job_kind("test_wait")
+def _wait(ctx: JobContext) -> None:
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        ctx.progress(0.5, "waiting to be cancelled")
+        time.sleep(0.02)
+    raise JobFailed("was never cancelled")
+
+
+@job_kind("test_fail")
+def _fail(ctx: JobContext) -> None:
+    raise JobFailed("speeds must be positive", "speeds")
+
+
+def _poll(env: Env, job_id: int, statuses: set[str], timeout: float = 30) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = env.client.get(f"/api/jobs/{job_id}", headers=env.h("viewer")).json()
+        if job["status"] in statuses:
+            return job
+        time.sleep(0.02)
+    raise AssertionError(f"job {job_id} did not reach {statuses}: {job}")
+
+
+def test_sensitivity_job_runs_with_progress_and_result(env: Env) -> None:
+    c, h = env.client, env.h("designer")
+    bid = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()["id"]
+    job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bid, "speeds": [4.0, 5.0]}}, headers=h).json()
+    assert job["status"] == "queued" and job["progress"] == 0
+    assert run_one(env.sessions()) == job["id"]
+    done = c.get(f"/api/jobs/{job['id']}", headers=h).json()
+    assert done["status"] == "succeeded" and done["progress"] == 1.0 and done["finished_at"]
+    result = done["result"]
+    eig = c.get(f"/api/bicycles/{bid}/eigenvalues", params={"speeds": "4,5"}, headers=h).json()
+    assert sum(result["weave"], []) == pytest.approx(sum(eig["modes"]["weave"], []), abs=1e-9)
+    assert set(result["sensitivity"]) >= {"mB", "IBxx", "c", "w"}
+    # against a direct central difference with a 10x larger step: c * d(weave)/dc at 5 m/s
+    from refbike.dynamics.modes import eigen_sweep
+    from refbike.dynamics.parameters import parameter_set_from_dict
+
+    def weave(c_value: float) -> complex:
+        doc = {"parameters": {**BENCHMARK_DOC["parameters"], "c": c_value}}
+        return eigen_sweep(parameter_set_from_dict(doc), [5.0], critical_speeds=False).modes["weave"][0]
+
+    c0, step = 0.08, 0.08e-2
+    expected = (weave(c0 + step) - weave(c0 - step)) / (2 * step) * c0
+    got = complex(result["sensitivity"]["c"]["d_real"][1], result["sensitivity"]["c"]["d_imag"][1])
+    assert abs(got - expected) < 1e-3 * abs(expected)
+
+
+def test_cancel_a_queued_job(env: Env) -> None:
+    c, h = env.client, env.h("designer")
+    bid = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()["id"]
+    job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bid}}, headers=h).json()
+    r = c.post(f"/api/jobs/{job['id']}/cancel", headers=h)
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert run_one(env.sessions()) is None  # nothing left to run
+    again = c.post(f"/api/jobs/{job['id']}/cancel", headers=h)
+    assert again.status_code == 409
+
+
+def test_cancel_a_running_job(env: Env) -> None:
+    with env.sessions()() as db:
+        job = submit_job(db, "test_wait", {}, env.user_ids["designer"])
+        db.commit()
+        job_id = job.id
+    worker = Worker(env.sessions(), threads=1, poll_seconds=0.02)
+    worker.start()
+    try:
+        _poll(env, job_id, {"running"})
+        r = env.client.post(f"/api/jobs/{job_id}/cancel", headers=env.h("designer"))
+        assert r.status_code == 200 and r.json()["cancel_requested"] is True
+        done = _poll(env, job_id, {"cancelled", "failed", "succeeded"})
+        assert done["status"] == "cancelled" and done["progress"] == 0.5
+    finally:
+        worker.stop()
+
+
+def test_failure_is_recorded_with_its_field(env: Env) -> None:
+    with env.sessions()() as db:
+        job = submit_job(db, "test_fail", {}, None)
+        db.commit()
+    run_one(env.sessions())
+    done = env.client.get(f"/api/jobs/{job.id}", headers=env.h("viewer")).json()
+    assert done["status"] == "failed" and done["error"] == {"detail": "speeds must be positive", "field": "speeds"}
+
+
+def test_unknown_kind_is_refused(env: Env) -> None:
+    r = env.client.post("/api/jobs", json={"kind": "nope", "params": {"bicycle_id": 1}}, headers=env.h("designer"))
+    assert r.status_code == 422 and r.json()["field"] == "kind"
+
+
+def test_concurrent_workers_run_each_job_once(env: Env) -> None:
+    tag = id(env)
+    with env.sessions()() as db:
+        for n in range(24):
+            submit_job(db, "test_count", {"tag": tag, "n": n}, None)
+        db.commit()
+
+    def drain() -> None:
+        while run_one(env.sessions(), threading.current_thread().name) is not None:
+            pass
+
+    threads = [threading.Thread(target=drain, name=f"w{i}") for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert {k[1]: v for k, v in _runs.items() if k[0] == tag} == {n: 1 for n in range(24)}
+    jobs = env.client.get("/api/jobs", params={"status": "succeeded"}, headers=env.h("viewer")).json()
+    assert len([j for j in jobs if j["kind"] == "test_count"]) == 24
+
+
+def test_in_process_worker_runs_jobs_of_the_app(migrated_url: str) -> None:
+    for env in make_env(migrated_url, jobs_in_process=True):
+        c, h = env.client, env.h("designer")
+        bid = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()["id"]
+        job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bid, "speeds": [3.0]}}, headers=h).json()
+        assert _poll(env, job["id"], {"succeeded", "failed"})["status"] == "succeeded"
+
+
+def test_registered_kinds() -> None:
+    assert {"sensitivity", "push", "analysis", "diagnosis"} <= set(JOB_KINDS)
