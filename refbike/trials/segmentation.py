@@ -29,6 +29,12 @@ IMPULSE_WINDOW_S = 1.0
 _PUSH_ACCEL = 1.5          # m/s^2, smoothed lateral acceleration that counts as a push
 _MIN_PEAK_RATE = 0.12      # rad/s, smallest lean-rate swing treated as a response
 _REFRACTORY_S = 4.0        # s: the free response rings for seconds; pushes come 8-10 s apart
+_MIN_RELATIVE_PEAK = 0.55  # response peak / the recording's strong pushes (75th percentile)
+_MAX_PRE_ACTIVITY = 0.25   # lean-rate RMS before the push / response peak
+_PRE_PUSH_S = (3.3, 1.3)   # s before the window start: the 2 s before the push (push itself excluded)
+_MAX_AFTER_GROWTH = 2.0    # largest lean rate in the second after the window / response peak
+_MARKER_ACCEL = 0.8        # m/s^2, smoothed fore-aft acceleration of the pre-push movement (thesis 3-3)
+_MARKER_LOOKBACK_S = 4.0   # s before the window in which the marker must lie
 
 
 def _smooth(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
@@ -43,9 +49,35 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
+def _ramp(x: float, zero: float, one: float) -> float:
+    """0 at ``zero``, 1 at ``one`` (either order), linear between, clipped."""
+    if not math.isfinite(x):
+        return 0.0
+    return float(np.clip((x - zero) / (one - zero), 0.0, 1.0))
+
+
 def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate_hz: float = 100.0, *,
-                    window_s: float = IMPULSE_WINDOW_S, min_quality: float = 0.5) -> list[Window]:
-    """Find impulse responses.
+                    window_s: float = IMPULSE_WINDOW_S, min_quality: float = 0.5,
+                    x_acceleration: ArrayLike | None = None) -> list[Window]:
+    """Find the impulse responses a careful analyst would keep.
+
+    Every lateral push with a lean-rate response is a candidate; its window starts at the first
+    lean-rate peak after the push and lasts ``window_s``. The window's quality is the *weakest* of
+    these scores (each 0..1, 0.5 at the acceptance limit):
+
+    - ``fit``: R^2 of a weave fit (0 when the fit is refused);
+    - ``strength``: response peak over the recording's strong pushes (75th percentile of the
+      candidates); 0.5 at 55 %: a weak push barely lifts the weave above the treadmill wobble
+      and the steer friction;
+    - ``settled``: the bicycle was at rest before the push: lean-rate RMS over the 2 s before
+      the push against the response peak, 0.5 at 25 % (a push into a still-ringing response is
+      not an impulse response from rest);
+    - ``undisturbed``: the second after the window stays free: its largest lean rate against
+      the response peak, 0.5 at 2x (a catch or a new push, not a decaying free response);
+    - ``marker`` (only when ``x_acceleration`` is given and the recording follows the thesis
+      protocol, i.e. most pushes carry it): the fore-aft movement the experimenter made before
+      each deliberate push (thesis section 3-3), peak |x acceleration| over the 4 s before the
+      window, 0.5 at 0.8 m/s^2. Pushes without it are corrections, not trials.
 
     Parameters
     ----------
@@ -57,12 +89,14 @@ def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate
     window_s : float
         Window length, s (the thesis used 1 s).
     min_quality : float
-        Windows scoring below are dropped (scores: R^2 of a weave fit, 0 if the fit is refused).
+        Windows scoring below are dropped (``min_quality=0`` returns every candidate, scored).
+    x_acceleration : array_like, optional
+        Longitudinal acceleration, m/s^2 (the protocol's push marker).
 
     Returns
     -------
     list of Window
-        ``kind="impulse"``, ``source="auto"``, in time order.
+        ``kind="impulse"``, ``source="auto"``, in time order; ``note`` gives the scores.
     """
     q = np.asarray(lean_rate, dtype=float)
     acc = np.asarray(y_acceleration, dtype=float)
@@ -72,7 +106,13 @@ def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate
     q_s = _smooth(q, 3)
     noise = 1.4826 * float(np.median(np.abs(np.diff(q)))) / math.sqrt(2)
     peak_min = max(_MIN_PEAK_RATE, 8 * noise)
-    windows: list[Window] = []
+    ax_s = None
+    if x_acceleration is not None:
+        ax = np.asarray(x_acceleration, dtype=float)
+        if ax.shape != q.shape:
+            raise ValueError(f"x_acceleration: length {ax.size} differs from lean_rate ({q.size})")
+        ax_s = _smooth(ax - np.median(ax), max(int(0.5 * fs), 1))
+    cands: list[dict] = []
     next_allowed = 0
     for start, stop in _runs(np.abs(acc_s) > _PUSH_ACCEL):
         if start < next_allowed or stop - start < max(int(0.03 * fs), 2):
@@ -95,13 +135,40 @@ def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate
         w1 = w0 + n_win
         if w1 > q.size:
             continue
-        fit = fit_weave(np.arange(n_win) / fs, q[w0:w1])
-        quality = max(fit.r_squared, 0.0) if fit.accepted else 0.0
         next_allowed = w0 + int(_REFRACTORY_S * fs)
+        fit = fit_weave(np.arange(n_win) / fs, q[w0:w1])
+        peak = abs(float(q[w0]))
+        p0, p1 = w0 - int(_PRE_PUSH_S[0] * fs), w0 - int(_PRE_PUSH_S[1] * fs)
+        pre = float(np.std(q[max(p0, 0):p1])) if p1 - max(p0, 0) >= 10 else 0.0
+        after = q[w1:min(w1 + int(1.0 * fs), q.size)]
+        marker = float(np.max(np.abs(ax_s[max(w0 - int(_MARKER_LOOKBACK_S * fs), 0):w0]))) if ax_s is not None else math.nan
+        cands.append({"w0": w0, "w1": w1, "sign": sign, "push": float(sign * acc_s[start:stop].max() if sign > 0 else acc_s[start:stop].min()),
+                      "peak": peak, "fit": max(fit.r_squared, 0.0) if fit.accepted else 0.0, "r2": fit.r_squared,
+                      "settled": _ramp(pre / peak, _MAX_PRE_ACTIVITY + 0.15, _MAX_PRE_ACTIVITY - 0.15),
+                      "undisturbed": _ramp(float(np.max(np.abs(after))) / peak if after.size else 0.0,
+                                           _MAX_AFTER_GROWTH + 1.0, _MAX_AFTER_GROWTH - 1.0),
+                      "marker_ms2": marker})
+    if not cands:
+        return []
+    # the protocol marker counts only where the recording uses it (most pushes carry one)
+    use_marker = ax_s is not None and np.mean([c["marker_ms2"] >= _MARKER_ACCEL for c in cands]) >= 0.5
+    for c in cands:
+        c["marker"] = _ramp(c["marker_ms2"], _MARKER_ACCEL - 0.5, _MARKER_ACCEL + 0.5) if use_marker else 1.0
+    strong = [c["peak"] for c in cands if c["fit"] > 0 and c["marker"] >= 0.5] or [c["peak"] for c in cands]
+    reference = float(np.quantile(strong, 0.75))
+    windows: list[Window] = []
+    for c in cands:
+        rel = c["peak"] / reference
+        c["strength"] = _ramp(rel, _MIN_RELATIVE_PEAK - 0.25, _MIN_RELATIVE_PEAK + 0.25)
+        scores = {name: c[name] for name in ("fit", "strength", "settled", "undisturbed", "marker")}
+        quality = min(scores.values())
         if quality < min_quality:
             continue
-        note = f"push {sign * acc_s[start:stop].max() * sign:+.1f} m/s^2, peak {sign * seg[i]:+.2f} rad/s, fit R^2 {fit.r_squared:.2f}"
-        windows.append(Window(start=w0, stop=w1, kind="impulse", quality=round(quality, 4), source="auto", note=note))
+        weakest = min(scores, key=scores.get)
+        note = (f"push {c['push']:+.1f} m/s^2, peak {c['sign'] * c['peak']:+.2f} rad/s ({100 * rel:.0f} % of the "
+                f"strong pushes), fit R^2 {c['r2']:.2f}; scores " + ", ".join(f"{k} {v:.2f}" for k, v in scores.items())
+                + f"; limited by {weakest}")
+        windows.append(Window(start=c["w0"], stop=c["w1"], kind="impulse", quality=round(quality, 4), source="auto", note=note))
     return windows
 
 
@@ -169,7 +236,9 @@ def segment_recording(recording, *, frequency_hz: float | None = None) -> list[W
     """Segment a :class:`~refbike.trials.recording.Recording` by its metadata's kind."""
     md = recording.metadata
     if md.kind == "impulse":
-        return detect_impulses(recording["lean_rate"], recording["y_acceleration"], recording.sample_rate_hz)
+        ax = recording["x_acceleration"] if "x_acceleration" in recording else None
+        return detect_impulses(recording["lean_rate"], recording["y_acceleration"], recording.sample_rate_hz,
+                               x_acceleration=ax)
     if md.kind == "sine":
         f = frequency_hz or md.frequency_hz
         if f is None:

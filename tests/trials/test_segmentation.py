@@ -40,8 +40,8 @@ def test_impulse_recall(experiment, detections):
     assert recall >= 0.9, f"impulse recall {recall:.2f}"
 
 
-@pytest.mark.xfail(strict=True, reason="detects every good push; the author used only some (26 % extra in 2024 data)")
 def test_impulse_spurious(experiment, detections):
+    # before the acceptance rules (protocol marker, strength, settled, undisturbed): 26 % spurious
     _, spurious = _scores(experiment, detections, "impulse")
     assert spurious <= 0.1, f"impulse spurious share {spurious:.2f}"
 
@@ -87,6 +87,39 @@ def test_simulated_pushes_are_found():
     assert len(found) == 3
     assert all(abs(w.start - s) <= 3 for w, s in zip(found, starts))
     assert all(w.quality > 0.9 for w in found)
+
+
+def _protocol_recording(rng, pushes, fs=100.0, n=6000):
+    """Lean rate, lateral and fore-aft acceleration with pushes ``(row, amplitude, marker)``."""
+    acc = rng.normal(0, 0.3, n)
+    ax = rng.normal(0, 0.1, n)
+    q = rng.normal(0, 0.014, n)
+    t = np.arange(200) / fs
+    for s, amp, marker in pushes:
+        acc[s - 15:s] += 4.0
+        q[s - 15:s] += np.linspace(0, amp, 15)
+        q[s:s + 200] += weave_model(t, -2.0, 7.5, 0.0, 0.0, amp)
+        if marker:  # the experimenter rolls the bicycle forward and back before a deliberate push
+            ax[s - 250:s - 100] += 1.5 * np.sin(np.linspace(0, 2 * np.pi, 150))
+    return q, acc, ax
+
+
+def test_only_deliberate_clean_pushes_are_kept():
+    rng = np.random.default_rng(7)
+    pushes = [(500, 0.6, True), (1200, 0.6, True), (1900, 0.15, True),   # weak push: dropped
+              (2600, 0.6, False),                                        # no protocol marker: dropped
+              (3300, 0.6, True), (4000, 0.6, True)]
+    q, acc, ax = _protocol_recording(rng, pushes)
+    q[2900:3200] += 0.5 * np.sin(2 * np.pi * 1.2 * np.arange(300) / 100)  # still ringing before 3300: dropped
+    found = detect_impulses(q, acc, 100.0, x_acceleration=ax)
+    assert [w.start for w in found] == pytest.approx([500, 1200, 4000], abs=3)
+    every = detect_impulses(q, acc, 100.0, x_acceleration=ax, min_quality=0.0)
+    assert len(every) == 6  # nothing is lost, only scored: a person can still pick the others
+    notes = {round(w.start, -2): w.note for w in every}
+    assert "limited by strength" in notes[1900] and "limited by marker" in notes[2600]
+    assert "limited by settled" in notes[3300]
+    # without the fore-aft channel the marker is not required
+    assert len(detect_impulses(q, acc, 100.0)) == 4
 
 
 def test_manual_override_is_kept_with_its_original():
