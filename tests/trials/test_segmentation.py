@@ -46,7 +46,12 @@ def test_impulse_spurious(experiment, detections):
     assert spurious <= 0.1, f"impulse spurious share {spurious:.2f}"
 
 
-@pytest.mark.xfail(strict=True, reason="sine segmentation: recall 0.79, spurious 0.74 so far (many bursts per file)")
+# Studied against the hand windows: the author took 1-4 of up to 16 steady bursts per file, most often the
+# last one(s) of the recording, not the longest, steadiest or closest to the nominal frequency. Even told
+# how many to keep, ranking by length gives recall 0.64 / spurious 0.33, by sine-fit quality 0.40 / 0.50,
+# "the last ones" 0.70 / 0.17; keeping bursts >= 60 % of the longest: 0.72 / 0.48. No physical rule found.
+@pytest.mark.xfail(strict=True, reason="sine segmentation: recall 0.79, spurious 0.74; the author's choice among "
+                   "many steady bursts per file follows no steadiness/length/frequency rule found so far")
 def test_sine_recall_and_spurious(experiment, detections):
     recall, spurious = _scores(experiment, detections, "sine")
     assert recall >= 0.9 and spurious <= 0.1, f"sine recall {recall:.2f}, spurious {spurious:.2f}"

@@ -35,10 +35,17 @@ def thesis_fits(experiment, recordings):
 
 
 def _low_speed_sigma(controller, speed):
-    # At 1.5 m/s the hand windows (100 rows each) give sigma -5.0 (off) and -6.1 (on) with the
-    # thesis's fit from any start; the brief's -2.44 / -1.97 are not reproducible from these windows
-    # (omega is). Kept as a strict xfail so a fix of the data or of the method shows up.
-    return pytest.mark.xfail(strict=True, reason="brief's 1.5 m/s sigma not reproducible from analysis-windows.json") \
+    # Investigated against the thesis script (kooijman_eig_fit.py, mechmotum/sbw_bicycle_with_model_matching):
+    # its per-window starts ((-3, 5.5, +-c1, 1, 1) off, (-3, 5, +-c1, 1, 1) on), curve_fit from THESIS_P0
+    # and a (sigma, omega) grid all reach the same single optimum per window (no second local optimum near
+    # sigma -2); per-window sigma off -6.4 -4.5 -3.7 -3.6 -4.8 -3.9 -8.0 -5.2, on -12.7 -6.3 -3.5 -3.3 -4.7
+    # (mean -5.02 / -6.08, median -4.7 / -4.7) while the mean omega matches the brief (6.88 vs 6.79, 5.89 vs
+    # 5.89), which pins the windows and the signal. Shifting the windows +-20 rows, 60..200-row lengths, the
+    # full response ranges, the thesis's 10 Hz Butterworth (offset 2), lean angle or fork rate never give
+    # sigma near -2.4 / -2.0 with that omega. The brief's 1.5 m/s sigmas are not reproducible from these
+    # recordings and windows; kept strict so a corrected brief or window file shows up.
+    return pytest.mark.xfail(strict=True, reason="brief's 1.5 m/s sigma (-2.44/-1.97) not reproducible: the same "
+                             "windows give one optimum per window, mean -5.02/-6.08, while mean omega matches") \
         if speed == 1.5 else ()
 
 
