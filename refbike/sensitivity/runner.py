@@ -1,0 +1,177 @@
+"""Evaluate a sample matrix in batches on a Dask cluster, with progress and cancel.
+
+One code path for both deployments: :func:`open_client` connects to the scheduler named by the
+caller or by ``REFBIKE_DASK_SCHEDULER`` (docker-compose's ``tcp://scheduler:8786``) and otherwise
+starts a :class:`distributed.LocalCluster` of worker *processes* (one thread each, so the numpy
+work of two batches really runs on two cores). :func:`evaluate_in_batches` then submits the same
+batches to whichever client it gets.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+from typing import Any, Callable, Iterator
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "SCHEDULER_ENV",
+    "StudyCancelled",
+    "Progress",
+    "Cancelled",
+    "open_client",
+    "evaluate_in_batches",
+]
+
+#: environment variable naming a running scheduler, e.g. ``tcp://scheduler:8786``
+SCHEDULER_ENV = "REFBIKE_DASK_SCHEDULER"
+
+#: ``progress(fraction 0..1, message)``; may raise to abort (the service's ``JobContext.progress`` does)
+Progress = Callable[[float, str], None]
+#: returns True once the study should stop
+Cancelled = Callable[[], bool]
+
+# one BLAS thread per worker process: the batches are the parallelism
+_WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class StudyCancelled(Exception):
+    """The cancel check returned True; the batches still queued were cancelled."""
+
+
+def _no_progress(fraction: float, message: str) -> None:
+    return None
+
+
+def _never() -> bool:
+    return False
+
+
+@contextlib.contextmanager
+def open_client(address: str | None = None, n_workers: int = 2) -> Iterator[Any]:
+    """A Dask client for a configured scheduler, or for a local cluster of processes.
+
+    Parameters
+    ----------
+    address : str, optional
+        Scheduler address (``tcp://host:8786``). Defaults to ``$REFBIKE_DASK_SCHEDULER``; when
+        neither is set a local cluster is started and shut down on exit.
+    n_workers : int
+        Worker processes of the local cluster (ignored for a remote scheduler).
+
+    Yields
+    ------
+    distributed.Client
+    """
+    from distributed import Client, LocalCluster
+
+    address = address or os.environ.get(SCHEDULER_ENV) or None
+    if address:
+        client = Client(address, timeout="10s")
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    if n_workers < 1:
+        raise ValueError(f"n_workers: must be at least 1, got {n_workers}")
+    cluster = LocalCluster(
+        n_workers=n_workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.WARNING,
+        env=_WORKER_ENV,
+    )
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def _batches(n_rows: int, batch_size: int) -> list[slice]:
+    if batch_size < 1:
+        raise ValueError(f"batch_size: must be at least 1, got {batch_size}")
+    n = max(1, math.ceil(n_rows / batch_size))
+    edges = np.linspace(0, n_rows, n + 1).round().astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def evaluate_in_batches(
+    fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    X: ArrayLike,
+    client: Any,
+    batch_size: int = 2000,
+    progress: Progress | None = None,
+    cancelled: Cancelled | None = None,
+    span: tuple[float, float] = (0.0, 1.0),
+    label: str = "batches",
+    poll_seconds: float = 0.2,
+) -> NDArray[np.float64]:
+    """Evaluate ``fn`` on the rows of ``X`` in batches on ``client``'s workers.
+
+    Parameters
+    ----------
+    fn : callable
+        Picklable, maps an (k, d) block of rows to an (k, ...) array (e.g.
+        ``functools.partial(metrics.evaluate, problem)``).
+    X : array_like, shape (S, d)
+    client : distributed.Client
+    batch_size : int
+        Rows per task; the batches are of near-equal size.
+    progress : callable, optional
+        Called as ``progress(fraction, message)`` after each finished batch, with the fraction
+        mapped into ``span`` (so several studies can share one progress bar).
+    cancelled : callable, optional
+        Polled every ``poll_seconds`` s; when it returns True the queued batches are cancelled
+        and :class:`StudyCancelled` is raised.
+    span : (float, float)
+        Progress range this call covers.
+    label : str
+        Word used in progress messages.
+    poll_seconds : float
+        s.
+
+    Returns
+    -------
+    ndarray, shape (S, ...)
+        ``fn``'s rows in the order of ``X``.
+    """
+    from distributed import wait
+
+    progress = progress or _no_progress
+    cancelled = cancelled or _never
+    X = np.asarray(X, dtype=float)
+    parts = _batches(X.shape[0], batch_size)
+    lo, hi = span
+    if cancelled():
+        raise StudyCancelled()
+    futures = [client.submit(fn, X[s], pure=False) for s in parts]
+    index = {f.key: i for i, f in enumerate(futures)}
+    results: list[Any] = [None] * len(parts)
+    pending = set(futures)
+    try:
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=poll_seconds, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            for fut in done:
+                results[index[fut.key]] = fut.result()  # re-raises a worker's exception here
+            if done:
+                finished = len(parts) - len(pending)
+                progress(lo + (hi - lo) * finished / len(parts), f"{label}: {finished}/{len(parts)}")
+            if pending and cancelled():
+                raise StudyCancelled()
+    except BaseException:
+        client.cancel(list(pending))
+        raise
+    return np.concatenate(results, axis=0)
