@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
+from fastapi import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from refbike.store.models import ROLES
 
 Role = Literal["admin", "designer", "reviewer", "viewer"]
 assert set(Role.__args__) == set(ROLES)  # type: ignore[attr-defined]
+
+
+#: ids and versions are 32-bit integer columns (PostgreSQL ``integer``)
+MAX_ID = 2**31 - 1
+Id = Annotated[int, Field(ge=1, le=MAX_ID)]
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
 class Strict(BaseModel):
@@ -85,14 +92,14 @@ class BicycleIn(Strict):
 
 
 class RevisionSave(Strict):
-    base_version: int = Field(ge=1, description="the version this edit started from")
+    base_version: int = Field(ge=1, le=MAX_ID, description="the version this edit started from")
     document: ParameterSetDoc
     message: str = Field(default="", max_length=2000)
 
 
 class Restore(Strict):
-    version: int = Field(ge=1, description="the version to bring back (as a new revision)")
-    base_version: int = Field(ge=1)
+    version: int = Field(ge=1, le=MAX_ID, description="the version to bring back (as a new revision)")
+    base_version: int = Field(ge=1, le=MAX_ID)
     message: str = Field(default="", max_length=2000)
 
 
@@ -120,8 +127,8 @@ SolveAtIn = float | Literal["each_speed", "all_speeds"]
 
 class DesignIn(Strict):
     name: str = Field(min_length=1, max_length=200)
-    bicycle_id: int
-    plant_version: int | None = Field(default=None, ge=1, description="default: the bicycle's current version")
+    bicycle_id: Id
+    plant_version: int | None = Field(default=None, ge=1, le=MAX_ID, description="default: the bicycle's current version")
     changes: dict[str, float]
     dependent: list[str] = Field(max_length=26)
     solve_at: SolveAtIn
@@ -129,9 +136,9 @@ class DesignIn(Strict):
 
 
 class DesignSave(Strict):
-    base_version: int = Field(ge=1)
+    base_version: int = Field(ge=1, le=MAX_ID)
     name: str | None = Field(default=None, min_length=1, max_length=200)
-    plant_version: int | None = Field(default=None, ge=1)
+    plant_version: int | None = Field(default=None, ge=1, le=MAX_ID)
     changes: dict[str, float]
     dependent: list[str] = Field(max_length=26)
     solve_at: SolveAtIn
@@ -180,8 +187,8 @@ class GainTableIn(Strict):
     speeds: list[float] = Field(min_length=1, max_length=10000, description="strictly increasing, m/s")
     F_total: list[list[float]] = Field(description="per speed [f1, f2, f3, f4]")
     G: list[list[float]] = Field(description="per speed [g1, g2]")
-    design_id: int | None = None
-    design_version: int | None = Field(default=None, ge=1)
+    design_id: Id | None = None
+    design_version: int | None = Field(default=None, ge=1, le=MAX_ID)
     notes: str = Field(default="", max_length=20000)
 
 
@@ -205,7 +212,7 @@ class DeviceIn(Strict):
 
 
 class DevicePatch(Strict):
-    version: int = Field(ge=1, description="the version this edit started from")
+    version: int = Field(ge=1, le=MAX_ID, description="the version this edit started from")
     name: str | None = Field(default=None, min_length=1, max_length=200)
     serial_url: str | None = Field(default=None, min_length=1, max_length=500)
     notes: str | None = Field(default=None, max_length=20000)
@@ -223,7 +230,7 @@ class DeviceOut(BaseModel):
 
 
 class PushIn(Strict):
-    gain_table_id: int
+    gain_table_id: Id
 
 
 class PushOut(BaseModel):
@@ -297,9 +304,9 @@ class AnalysisOut(BaseModel):
 
 
 class DiagnosisIn(Strict):
-    trial_ids: list[int] = Field(min_length=1, max_length=1000)
-    design_id: int | None = None
-    design_version: int | None = Field(default=None, ge=1)
+    trial_ids: list[Id] = Field(min_length=1, max_length=1000)
+    design_id: Id | None = None
+    design_version: int | None = Field(default=None, ge=1, le=MAX_ID)
 
 
 class DiagnosisOut(BaseModel):
@@ -311,8 +318,8 @@ class DiagnosisOut(BaseModel):
 
 
 class SensitivityParams(Strict):
-    bicycle_id: int
-    version: int | None = Field(default=None, ge=1)
+    bicycle_id: Id
+    version: int | None = Field(default=None, ge=1, le=MAX_ID)
     speeds: list[float] = Field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0], min_length=1, max_length=200)
     relative_step: float = Field(default=1e-3, gt=0, le=0.1)
 

@@ -11,6 +11,7 @@ import os
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 from urllib.parse import quote
 
 import pytest
@@ -147,3 +148,25 @@ def teensy_log(seed: int = 0, rows: int = 300) -> bytes:
         lines.append(",".join(f"{x:.5f}" for x in (0.01, 3.0 + seed * 1e-5, 0.01 * lean_rate, lean_rate, 0.0, 0.002, 0.01,
                                                    0.0, 0.05, 0.1, 0.2, 0.0, 0.0)))
     return ("\n".join(lines) + "\n").encode()
+
+
+def seed_world(env: Env) -> dict[str, Any]:
+    """One of each resource, made by the admin."""
+    c, h = env.client, env.h("admin")
+    bike = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()
+    design = c.post("/api/designs", json={"name": "d", "bicycle_id": bike["id"], "changes": {"c": 0.07},
+                                         "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB", "xB"], "solve_at": 5.0},
+                    headers=h).json()
+    table = c.post("/api/gain-tables", json={"name": "t", "speeds": [1.0, 2.0], "F_total": [[1, 2, 3, 4], [5, 6, 7, 8]],
+                                             "G": [[0.1, 0.2], [0.3, 0.4]]}, headers=h).json()
+    device = c.post("/api/devices", json={"name": "bike", "serial_url": "loop://"}, headers=h).json()
+    trial = c.post("/api/trials", files={"file": ("t.log", teensy_log(0))}, data={"kind": "impulse", "controller": "sil",
+                                                                                  "speed_mps": "3"}, headers=h).json()
+    push = c.post(f"/api/devices/{device['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
+    analysis = c.post(f"/api/trials/{trial['id']}/analyses", json={}, headers=h).json()
+    run = c.post("/api/diagnosis-runs", json={"trial_ids": [trial["id"]]}, headers=h).json()
+    job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bike["id"], "speeds": [4.0]}}, headers=h).json()
+    return {"bike": bike["id"], "design": design["id"], "table": table["id"], "device": device["id"], "trial": trial["id"],
+            "push": push["id"], "analysis": analysis["id"], "run": run["id"], "job": job["id"]}
+
+

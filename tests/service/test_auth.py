@@ -41,7 +41,7 @@ def test_cookie_session_needs_csrf_on_unsafe_requests(env: Env) -> None:
     assert c.get("/api/auth/me").json()["username"] == "designer"
     refused = c.post("/api/auth/tokens", json={"name": "x"})
     assert refused.status_code == 403 and refused.json()["field"] == "X-CSRF-Token"
-    wrong = c.post("/api/auth/tokens", json={"name": "x"}, headers={"X-CSRF-Token": csrf[:-1] + "A"})
+    wrong = c.post("/api/auth/tokens", json={"name": "x"}, headers={"X-CSRF-Token": "wrong" + csrf[5:]})
     assert wrong.status_code == 403
     ok = c.post("/api/auth/tokens", json={"name": "x"}, headers={"X-CSRF-Token": csrf})
     assert ok.status_code == 201 and ok.json()["token"]

@@ -11,7 +11,7 @@ from typing import Any, Callable
 
 import pytest
 
-from svc_support import BENCHMARK_DOC, PASSWORDS, Env, teensy_log
+from svc_support import BENCHMARK_DOC, PASSWORDS, Env, seed_world as _world, teensy_log
 
 ROLES = ("admin", "designer", "reviewer", "viewer")
 ALL = set(ROLES)
@@ -19,26 +19,6 @@ DESIGN = {"admin", "designer"}
 TRIALS = {"admin", "reviewer"}
 ADMIN = {"admin"}
 _counter = itertools.count()
-
-
-def _world(env: Env) -> dict[str, Any]:
-    """One of each resource, made by the admin."""
-    c, h = env.client, env.h("admin")
-    bike = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()
-    design = c.post("/api/designs", json={"name": "d", "bicycle_id": bike["id"], "changes": {"c": 0.07},
-                                         "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB", "xB"], "solve_at": 5.0},
-                    headers=h).json()
-    table = c.post("/api/gain-tables", json={"name": "t", "speeds": [1.0, 2.0], "F_total": [[1, 2, 3, 4], [5, 6, 7, 8]],
-                                             "G": [[0.1, 0.2], [0.3, 0.4]]}, headers=h).json()
-    device = c.post("/api/devices", json={"name": "bike", "serial_url": "loop://"}, headers=h).json()
-    trial = c.post("/api/trials", files={"file": ("t.log", teensy_log(0))}, data={"kind": "impulse", "controller": "sil",
-                                                                                  "speed_mps": "3"}, headers=h).json()
-    push = c.post(f"/api/devices/{device['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
-    analysis = c.post(f"/api/trials/{trial['id']}/analyses", json={}, headers=h).json()
-    run = c.post("/api/diagnosis-runs", json={"trial_ids": [trial["id"]]}, headers=h).json()
-    job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bike["id"], "speeds": [4.0]}}, headers=h).json()
-    return {"bike": bike["id"], "design": design["id"], "table": table["id"], "device": device["id"], "trial": trial["id"],
-            "push": push["id"], "analysis": analysis["id"], "run": run["id"], "job": job["id"]}
 
 
 Req = Callable[[Env, dict[str, Any], str], dict[str, Any]]

@@ -8,7 +8,7 @@ from sqlalchemy import select, update
 from refbike.service import auth
 from refbike.service.deps import CurrentUser, SessionDep, SettingsDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import LoginIn, LoginOut, PasswordChange, TokenIn, TokenOut, UserOut
+from refbike.service.schemas import LoginIn, LoginOut, PasswordChange, TokenIn, TokenOut, UserOut, IdPath
 from refbike.service.serializers import token_out, user_out
 from refbike.store.models import ApiToken, AuditEvent, AuthSession, User, utcnow
 
@@ -85,7 +85,7 @@ def list_tokens(user: CurrentUser, db: SessionDep) -> list[dict]:
 
 
 @router.delete("/tokens/{token_id}", status_code=204, summary="Revoke one of one's own tokens (kept, marked revoked)")
-def revoke_token(token_id: int, user: CurrentUser, db: SessionDep) -> Response:
+def revoke_token(token_id: IdPath, user: CurrentUser, db: SessionDep) -> Response:
     row = db.get(ApiToken, token_id)
     if row is None or row.user_id != user.id:
         raise Problem(404, "Not found", f"no token {token_id} of yours", "token_id")

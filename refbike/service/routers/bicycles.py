@@ -10,7 +10,7 @@ from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parame
 from refbike.service.compute import eigen_doc, parse_document, parse_speeds
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, Restore, RevisionSave
+from refbike.service.schemas import BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, Restore, RevisionSave, IdPath, MAX_ID
 from refbike.service.serializers import bicycle_out, bicycle_revision_out, conflicts_as_problems
 from refbike.store import repositories as repo
 from refbike.store.models import Bicycle
@@ -39,14 +39,14 @@ def create_bicycle(body: BicycleIn, user: DesignerUser, db: SessionDep) -> dict:
 
 
 @router.get("/{bicycle_id}", response_model=BicycleOut, summary="A bicycle with its current revision")
-def get_bicycle(bicycle_id: int, _: Reader, db: SessionDep) -> dict:
+def get_bicycle(bicycle_id: IdPath, _: Reader, db: SessionDep) -> dict:
     rev = repo.bicycle_revision(db, bicycle_id)
     return bicycle_out(repo.get_bicycle(db, bicycle_id), rev)
 
 
 @router.put("/{bicycle_id}", response_model=BicycleRevisionOut, summary="Save an edit as a new revision",
             responses=_CONFLICT)
-def save_bicycle(bicycle_id: int, body: RevisionSave, user: DesignerUser, db: SessionDep) -> dict:
+def save_bicycle(bicycle_id: IdPath, body: RevisionSave, user: DesignerUser, db: SessionDep) -> dict:
     _, doc = parse_document(body.document.model_dump())
     with conflicts_as_problems():
         rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, doc, user.id, body.message)
@@ -54,25 +54,25 @@ def save_bicycle(bicycle_id: int, body: RevisionSave, user: DesignerUser, db: Se
 
 
 @router.get("/{bicycle_id}/revisions", response_model=list[BicycleRevisionOut], summary="History, oldest first")
-def list_revisions(bicycle_id: int, _: Reader, db: SessionDep) -> list[dict]:
+def list_revisions(bicycle_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
     return [bicycle_revision_out(r) for r in repo.bicycle_revisions(db, bicycle_id)]
 
 
 @router.get("/{bicycle_id}/revisions/{version}", response_model=BicycleRevisionOut, summary="One revision")
-def get_revision(bicycle_id: int, version: int, _: Reader, db: SessionDep) -> dict:
+def get_revision(bicycle_id: IdPath, version: IdPath, _: Reader, db: SessionDep) -> dict:
     return bicycle_revision_out(repo.bicycle_revision(db, bicycle_id, version))
 
 
 @router.get("/{bicycle_id}/revisions/{version}/benchmark.txt", response_class=PlainTextResponse,
             summary="One revision as BicycleParameters' Benchmark.txt")
-def get_revision_txt(bicycle_id: int, version: int, _: Reader, db: SessionDep) -> PlainTextResponse:
+def get_revision_txt(bicycle_id: IdPath, version: IdPath, _: Reader, db: SessionDep) -> PlainTextResponse:
     rev = repo.bicycle_revision(db, bicycle_id, version)
     return PlainTextResponse(parameter_set_from_dict(rev.document).to_benchmark_txt())
 
 
 @router.get("/{bicycle_id}/diff", summary="What changed between two revisions")
-def diff(bicycle_id: int, _: Reader, db: SessionDep,
-         from_version: int = Query(alias="from", ge=1), to_version: int | None = Query(default=None, alias="to", ge=1)) -> dict:
+def diff(bicycle_id: IdPath, _: Reader, db: SessionDep,
+         from_version: int = Query(alias="from", ge=1, le=MAX_ID), to_version: int | None = Query(default=None, alias="to", ge=1, le=MAX_ID)) -> dict:
     a = repo.bicycle_revision(db, bicycle_id, from_version)
     b = repo.bicycle_revision(db, bicycle_id, to_version)
     return {"bicycle_id": bicycle_id, "from": a.version, "to": b.version, "changes": repo.document_diff(a.document, b.document)}
@@ -80,7 +80,7 @@ def diff(bicycle_id: int, _: Reader, db: SessionDep,
 
 @router.post("/{bicycle_id}/restore", response_model=BicycleRevisionOut, status_code=201,
              summary="Bring an old revision back as a new revision", responses=_CONFLICT)
-def restore(bicycle_id: int, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
+def restore(bicycle_id: IdPath, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
     old = repo.bicycle_revision(db, bicycle_id, body.version)
     message = body.message or f"restored version {old.version}"
     with conflicts_as_problems():
@@ -90,8 +90,8 @@ def restore(bicycle_id: int, body: Restore, user: DesignerUser, db: SessionDep) 
 
 
 @router.get("/{bicycle_id}/eigenvalues", response_model=EigenOut, summary="Open-loop eigenvalues over speed (contract: refbike eig)")
-async def eigenvalues(bicycle_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
-                version: int | None = Query(default=None, ge=1)) -> dict:
+async def eigenvalues(bicycle_id: IdPath, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+                version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> dict:
     rev = repo.bicycle_revision(db, bicycle_id, version)
     grid = parse_speeds(speeds)
     return eigen_doc(parameter_set_from_dict(rev.document), grid)

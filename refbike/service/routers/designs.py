@@ -11,7 +11,7 @@ from refbike.dynamics.parameters import parameter_set_from_dict
 from refbike.service.compute import design_reference_system, eigen_doc, parse_speeds, solve_design
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.routers.bicycles import SPEEDS_HELP
-from refbike.service.schemas import DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, Restore
+from refbike.service.schemas import DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, Restore, IdPath, MAX_ID
 from refbike.service.serializers import conflicts_as_problems, design_out, design_revision_out
 from refbike.store import repositories as repo
 from refbike.store.models import Design, DesignRevision
@@ -33,7 +33,7 @@ def _solved_fields(db: Any, bicycle_id: int, plant_version: int | None, changes:
 
 
 @router.get("", response_model=list[DesignOut], summary="List reference designs")
-def list_designs(_: Reader, db: SessionDep, bicycle_id: int | None = None) -> list[dict]:
+def list_designs(_: Reader, db: SessionDep, bicycle_id: int | None = Query(default=None, ge=1, le=MAX_ID)) -> list[dict]:
     query = select(Design).order_by(Design.id)
     if bicycle_id is not None:
         query = query.where(Design.bicycle_id == bicycle_id)
@@ -49,13 +49,13 @@ def create_design(body: DesignIn, user: DesignerUser, db: SessionDep) -> dict:
 
 
 @router.get("/{design_id}", response_model=DesignOut, summary="A design with its current revision")
-def get_design(design_id: int, _: Reader, db: SessionDep) -> dict:
+def get_design(design_id: IdPath, _: Reader, db: SessionDep) -> dict:
     rev = repo.design_revision(db, design_id)
     return design_out(repo.get_design(db, design_id), rev)
 
 
 @router.put("/{design_id}", response_model=DesignRevisionOut, summary="Save an edit as a new revision", responses=_CONFLICT)
-def save_design(design_id: int, body: DesignSave, user: DesignerUser, db: SessionDep) -> dict:
+def save_design(design_id: IdPath, body: DesignSave, user: DesignerUser, db: SessionDep) -> dict:
     design = repo.get_design(db, design_id)
     fields = _solved_fields(db, design.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
     with conflicts_as_problems():
@@ -63,18 +63,18 @@ def save_design(design_id: int, body: DesignSave, user: DesignerUser, db: Sessio
 
 
 @router.get("/{design_id}/revisions", response_model=list[DesignRevisionOut], summary="History, oldest first")
-def list_revisions(design_id: int, _: Reader, db: SessionDep) -> list[dict]:
+def list_revisions(design_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
     return [design_revision_out(r) for r in repo.design_revisions(db, design_id)]
 
 
 @router.get("/{design_id}/revisions/{version}", response_model=DesignRevisionOut, summary="One revision")
-def get_revision(design_id: int, version: int, _: Reader, db: SessionDep) -> dict:
+def get_revision(design_id: IdPath, version: IdPath, _: Reader, db: SessionDep) -> dict:
     return design_revision_out(repo.design_revision(db, design_id, version))
 
 
 @router.post("/{design_id}/restore", response_model=DesignRevisionOut, status_code=201,
              summary="Bring an old revision back as a new revision", responses=_CONFLICT)
-def restore(design_id: int, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
+def restore(design_id: IdPath, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
     old = repo.design_revision(db, design_id, body.version)
     fields = {c: getattr(old, c) for c in ("plant_revision_id", "changes", "dependent", "solve_at", "status", "reference",
                                            "dependent_values", "residual", "feasible", "violations")}
@@ -92,6 +92,6 @@ def _reference_eigen(db: Any, rev: DesignRevision, speeds: str) -> dict:
 
 @router.get("/{design_id}/eigenvalues", response_model=EigenOut,
             summary="Eigenvalues of the solved reference bicycle over speed (contract: refbike eig)")
-async def eigenvalues(design_id: int, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
-                version: int | None = Query(default=None, ge=1)) -> dict:
+async def eigenvalues(design_id: IdPath, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+                version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> dict:
     return _reference_eigen(db, repo.design_revision(db, design_id, version), speeds)

@@ -8,7 +8,7 @@ from sqlalchemy import select, update
 from refbike.service.deps import PusherUser, Reader, SessionDep
 from refbike.service.jobs import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, PushIn, PushOut
+from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, PushIn, PushOut, IdPath
 from refbike.service.serializers import device_out, push_out
 from refbike.store.models import AuditEvent, Device, GainTable, Job, Push
 
@@ -38,13 +38,13 @@ def create_device(body: DeviceIn, user: PusherUser, db: SessionDep) -> dict:
 
 
 @router.get("/devices/{device_id}", response_model=DeviceOut, summary="One device")
-def get_device(device_id: int, _: Reader, db: SessionDep) -> dict:
+def get_device(device_id: IdPath, _: Reader, db: SessionDep) -> dict:
     return device_out(_device(db, device_id))
 
 
 @router.patch("/devices/{device_id}", response_model=DeviceOut, summary="Edit a device (old values kept in the audit log)",
               responses={409: {"description": "Based on an outdated version; `current` holds the device now"}})
-def patch_device(device_id: int, body: DevicePatch, user: PusherUser, db: SessionDep) -> dict:
+def patch_device(device_id: IdPath, body: DevicePatch, user: PusherUser, db: SessionDep) -> dict:
     row = _device(db, device_id)
     changes = body.model_dump(exclude_unset=True, exclude={"version"})
     if "name" in changes and db.scalar(select(Device.id).where(Device.name == changes["name"], Device.id != device_id)):
@@ -66,7 +66,7 @@ def patch_device(device_id: int, body: DevicePatch, user: PusherUser, db: Sessio
 
 @router.post("/devices/{device_id}/pushes", response_model=PushOut, status_code=202,
              summary="Push a gain table to the device (runs as a background job; poll the push)")
-def create_push(device_id: int, body: PushIn, user: PusherUser, db: SessionDep) -> dict:
+def create_push(device_id: IdPath, body: PushIn, user: PusherUser, db: SessionDep) -> dict:
     device = _device(db, device_id)
     if device.retired:
         raise Problem(409, "Conflict", f"device {device_id} is retired", "device_id")
@@ -88,7 +88,7 @@ def _push_job_id(db, push_id: int) -> int | None:
 
 
 @router.get("/devices/{device_id}/pushes", response_model=list[PushOut], summary="Pushes to one device, newest first")
-def list_device_pushes(device_id: int, _: Reader, db: SessionDep) -> list[dict]:
+def list_device_pushes(device_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
     _device(db, device_id)
     return [push_out(p) for p in db.scalars(select(Push).where(Push.device_id == device_id).order_by(Push.id.desc()))]
 
@@ -99,7 +99,7 @@ def list_pushes(_: Reader, db: SessionDep) -> list[dict]:
 
 
 @router.get("/pushes/{push_id}", response_model=PushOut, summary="One push")
-def get_push(push_id: int, _: Reader, db: SessionDep) -> dict:
+def get_push(push_id: IdPath, _: Reader, db: SessionDep) -> dict:
     push = db.get(Push, push_id)
     if push is None:
         raise Problem(404, "Not found", f"no push {push_id}", "push_id")

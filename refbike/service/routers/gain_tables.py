@@ -12,7 +12,7 @@ from sqlalchemy import select
 from refbike.service.compute import c_header, csv_text, gain_table_hash
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import GainTableIn, GainTableOut
+from refbike.service.schemas import GainTableIn, GainTableOut, IdPath
 from refbike.service.serializers import gain_table_out
 from refbike.store import repositories as repo
 from refbike.store.models import GainTable
@@ -72,13 +72,13 @@ def _table(db, table_id: int) -> GainTable:
 
 
 @router.get("/{table_id}", response_model=GainTableOut, summary="One gain table")
-def get_table(table_id: int, _: Reader, db: SessionDep) -> dict:
+def get_table(table_id: IdPath, _: Reader, db: SessionDep) -> dict:
     return gain_table_out(_table(db, table_id))
 
 
 @router.get("/{table_id}/download/{fmt}", summary="Download as CSV, JSON or a C header",
             responses={200: {"content": {"text/csv": {}, "application/json": {}, "text/x-c": {}}}})
-def download(table_id: int, fmt: Literal["csv", "json", "h"], _: Reader, db: SessionDep) -> Response:
+def download(table_id: IdPath, fmt: Literal["csv", "json", "h"], _: Reader, db: SessionDep) -> Response:
     row = _table(db, table_id)
     stem = f"gain-table-{row.id}-{row.content_hash[:12]}"
     if fmt == "csv":

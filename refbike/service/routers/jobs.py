@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Query
 from sqlalchemy import select, update
 
 from refbike.service.auth import allowed
 from refbike.service.deps import CurrentUser, DesignerUser, Reader, SessionDep, TrialsUser
 from refbike.service.jobs import TERMINAL, submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import DiagnosisIn, DiagnosisOut, JobIn, JobOut
+from refbike.service.schemas import DiagnosisIn, DiagnosisOut, JobIn, JobOut, IdPath
 from refbike.service.serializers import diagnosis_out, job_out
 from refbike.store import repositories as repo
 from refbike.store.models import DiagnosisRun, Job, Trial, utcnow
@@ -25,7 +25,7 @@ def _job(db, job_id: int) -> Job:
 
 
 @router.get("/jobs", response_model=list[JobOut], summary="Jobs, newest first")
-def list_jobs(_: Reader, db: SessionDep, status: str | None = None, limit: int = 100) -> list[dict]:
+def list_jobs(_: Reader, db: SessionDep, status: str | None = Query(default=None, max_length=16), limit: int = Query(default=100, ge=1, le=1000)) -> list[dict]:
     query = select(Job).order_by(Job.id.desc()).limit(max(1, min(limit, 1000)))
     if status:
         query = query.where(Job.status == status)
@@ -41,12 +41,12 @@ def create_job(body: JobIn, user: DesignerUser, db: SessionDep) -> dict:
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut, summary="One job: status, progress, result")
-def get_job(job_id: int, _: Reader, db: SessionDep) -> dict:
+def get_job(job_id: IdPath, _: Reader, db: SessionDep) -> dict:
     return job_out(_job(db, job_id))
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobOut, summary="Cancel a job (its creator or an admin)")
-def cancel_job(job_id: int, user: CurrentUser, db: SessionDep) -> dict:
+def cancel_job(job_id: IdPath, user: CurrentUser, db: SessionDep) -> dict:
     job = _job(db, job_id)
     if job.created_by != user.id and not allowed(user.role, "admin"):
         raise Problem(403, "Forbidden", "only the job's creator or an admin may cancel it")
@@ -82,7 +82,7 @@ def list_diagnoses(_: Reader, db: SessionDep) -> list[dict]:
 
 
 @router.get("/diagnosis-runs/{run_id}", response_model=DiagnosisOut, summary="One diagnosis run with its job (the report is its result)")
-def get_diagnosis(run_id: int, _: Reader, db: SessionDep) -> dict:
+def get_diagnosis(run_id: IdPath, _: Reader, db: SessionDep) -> dict:
     row = db.get(DiagnosisRun, run_id)
     if row is None:
         raise Problem(404, "Not found", f"no diagnosis run {run_id}", "run_id")

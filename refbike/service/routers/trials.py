@@ -12,7 +12,7 @@ from sqlalchemy import select
 from refbike.service.deps import Reader, SessionDep, SettingsDep, TrialsUser
 from refbike.service.jobs import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import AnalysisIn, AnalysisOut, ReviewIn, ReviewOut, TrialOut
+from refbike.service.schemas import AnalysisIn, AnalysisOut, ReviewIn, ReviewOut, TrialOut, IdPath
 from refbike.service.serializers import analysis_out, review_out, trial_out
 from refbike.store.models import Analysis, Trial, TrialReview
 
@@ -85,13 +85,13 @@ async def upload_trial(
 
 
 @router.get("/trials/{trial_id}", response_model=TrialOut, summary="One trial")
-def get_trial(trial_id: int, _: Reader, db: SessionDep) -> dict:
+def get_trial(trial_id: IdPath, _: Reader, db: SessionDep) -> dict:
     return trial_out(_trial(db, trial_id))
 
 
 @router.get("/trials/{trial_id}/content", summary="The uploaded bytes, verbatim",
             responses={200: {"content": {"application/octet-stream": {}}}})
-def get_content(trial_id: int, _: Reader, db: SessionDep) -> Response:
+def get_content(trial_id: IdPath, _: Reader, db: SessionDep) -> Response:
     row = _trial(db, trial_id)
     return Response(row.content, media_type="application/octet-stream",
                     headers={"Content-Disposition": f'attachment; filename="{row.filename}"', "ETag": f'"{row.sha256}"',
@@ -99,7 +99,7 @@ def get_content(trial_id: int, _: Reader, db: SessionDep) -> Response:
 
 
 @router.post("/trials/{trial_id}/reviews", response_model=ReviewOut, status_code=201, summary="Review a trial")
-def review(trial_id: int, body: ReviewIn, user: TrialsUser, db: SessionDep) -> dict:
+def review(trial_id: IdPath, body: ReviewIn, user: TrialsUser, db: SessionDep) -> dict:
     row = _trial(db, trial_id)
     rev = TrialReview(trial_id=trial_id, status=body.status, comment=body.comment, created_by=user.id)
     db.add(rev)
@@ -109,14 +109,14 @@ def review(trial_id: int, body: ReviewIn, user: TrialsUser, db: SessionDep) -> d
 
 
 @router.get("/trials/{trial_id}/reviews", response_model=list[ReviewOut], summary="Every review of a trial, oldest first")
-def list_reviews(trial_id: int, _: Reader, db: SessionDep) -> list[dict]:
+def list_reviews(trial_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
     _trial(db, trial_id)
     return [review_out(r) for r in db.scalars(select(TrialReview).where(TrialReview.trial_id == trial_id).order_by(TrialReview.id))]
 
 
 @router.post("/trials/{trial_id}/analyses", response_model=AnalysisOut, status_code=202,
              summary="Analyse a trial (weave fit or Bode gains) as a background job")
-def analyse(trial_id: int, body: AnalysisIn, user: TrialsUser, db: SessionDep) -> dict:
+def analyse(trial_id: IdPath, body: AnalysisIn, user: TrialsUser, db: SessionDep) -> dict:
     _trial(db, trial_id)
     job = submit_job(db, "analysis", {"trial_id": trial_id, **body.params}, user.id)
     row = Analysis(trial_id=trial_id, job_id=job.id, params=body.params, created_by=user.id)
@@ -126,13 +126,13 @@ def analyse(trial_id: int, body: AnalysisIn, user: TrialsUser, db: SessionDep) -
 
 
 @router.get("/trials/{trial_id}/analyses", response_model=list[AnalysisOut], summary="Analyses of a trial")
-def list_analyses(trial_id: int, _: Reader, db: SessionDep) -> list[dict]:
+def list_analyses(trial_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
     _trial(db, trial_id)
     return [analysis_out(a) for a in db.scalars(select(Analysis).where(Analysis.trial_id == trial_id).order_by(Analysis.id))]
 
 
 @router.get("/analyses/{analysis_id}", response_model=AnalysisOut, summary="One analysis with its job")
-def get_analysis(analysis_id: int, _: Reader, db: SessionDep) -> dict:
+def get_analysis(analysis_id: IdPath, _: Reader, db: SessionDep) -> dict:
     row = db.get(Analysis, analysis_id)
     if row is None:
         raise Problem(404, "Not found", f"no analysis {analysis_id}", "analysis_id")

@@ -8,7 +8,7 @@ from sqlalchemy import func, select, update
 from refbike.service import auth
 from refbike.service.deps import AdminUser, SessionDep, SettingsDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import UserIn, UserOut, UserPatch
+from refbike.service.schemas import UserIn, UserOut, UserPatch, IdPath
 from refbike.service.serializers import user_out
 from refbike.store.models import ApiToken, AuditEvent, AuthSession, User, utcnow
 
@@ -31,7 +31,7 @@ def create_user(body: UserIn, admin: AdminUser, db: SessionDep, settings: Settin
 
 
 @router.get("/{user_id}", response_model=UserOut, summary="One account")
-def get_user(user_id: int, _: AdminUser, db: SessionDep) -> dict:
+def get_user(user_id: IdPath, _: AdminUser, db: SessionDep) -> dict:
     user = db.get(User, user_id)
     if user is None:
         raise Problem(404, "Not found", f"no user {user_id}", "user_id")
@@ -39,7 +39,7 @@ def get_user(user_id: int, _: AdminUser, db: SessionDep) -> dict:
 
 
 @router.patch("/{user_id}", response_model=UserOut, summary="Change role, activity or password")
-def patch_user(user_id: int, body: UserPatch, admin: AdminUser, db: SessionDep, settings: SettingsDep) -> dict:
+def patch_user(user_id: IdPath, body: UserPatch, admin: AdminUser, db: SessionDep, settings: SettingsDep) -> dict:
     user = db.get(User, user_id)
     if user is None:
         raise Problem(404, "Not found", f"no user {user_id}", "user_id")
