@@ -5,7 +5,8 @@ thesis bicycle, 36 speeds and 25 frequencies each). Each worker count gets its o
 of processes (one thread each); the cluster is started and warmed up before the clock runs, then
 the study (sample evaluation in batches plus SALib's estimators for both metrics) is timed
 ``REPEATS`` times. Prints the best wall time for each and the speed-up. The issue asks for at
-least 1.7x on two cores.
+least 1.7x on two cores; it can only show that on cores nothing else is using, so the load
+average is printed when it exceeds the CPU count.
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ def main() -> None:
             times = [study(client, fn, salib, X) for _ in range(REPEATS)]
         best[workers] = min(times)
         print(f"{workers} worker{'s' if workers > 1 else ' '}: best {best[workers]:.2f} s  (runs: {', '.join(f'{t:.2f}' for t in times)})")
+    load = os.getloadavg()[0]
+    if load > (os.cpu_count() or 1):
+        print(f"note: load average {load:.1f} on {os.cpu_count()} CPUs: other processes share the cores, so the speed-up is understated")
     ratio = best[1] / best[2]
     print(f"speed-up 2 vs 1 workers: {ratio:.2f}x  ({'meets' if ratio >= 1.7 else 'BELOW'} the 1.7x target)")
     if not np.isfinite(ratio):
