@@ -47,6 +47,12 @@ class JobContext:
     sessions: sessionmaker[Session]
     user_id: int | None = None
 
+    def cancelled(self) -> bool:
+        """True once a cancel was requested (for computations that stop on their own)."""
+        with self.sessions() as db:
+            job = db.get(Job, self.job_id)
+            return job is None or bool(job.cancel_requested)
+
     def progress(self, fraction: float, message: str = "") -> None:
         """Record progress (0..1); raises :class:`JobCancelled` if a cancel was requested."""
         with self.sessions() as db:

@@ -65,6 +65,14 @@ def _loc_to_field(loc: tuple[Any, ...] | list[Any]) -> str:
     return ".".join(parts)
 
 
+def _error_field(error: dict[str, Any]) -> str:
+    loc = list(error.get("loc", ()))
+    if error.get("type") in ("union_tag_invalid", "union_tag_not_found"):
+        # the tag field itself is at fault (e.g. an unknown job "kind")
+        loc.append(str((error.get("ctx") or {}).get("discriminator", "")).strip("'\""))
+    return _loc_to_field(loc)
+
+
 def install_problem_handlers(app: FastAPI) -> None:
     @app.exception_handler(Problem)
     async def _problem(_: Request, exc: Problem) -> JSONResponse:
@@ -72,8 +80,7 @@ def install_problem_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = [{"field": _loc_to_field(e.get("loc", ())), "message": e.get("msg", ""), "type": e.get("type", "")}
-                  for e in exc.errors()]
+        errors = [{"field": _error_field(e), "message": e.get("msg", ""), "type": e.get("type", "")} for e in exc.errors()]
         first = errors[0] if errors else {"field": None, "message": "invalid request"}
         return problem_response(422, "Invalid request", f"{first['field']}: {first['message']}", first["field"], errors=errors)
 

@@ -240,7 +240,7 @@ class PushOut(BaseModel):
     user_id: int | None
     created_at: datetime
     finished_at: datetime | None
-    outcome: Literal["pending", "succeeded", "failed", "not_sent"]
+    outcome: Literal["pending", "succeeded", "failed", "unconfirmed", "not_sent"]
     detail: str
     job_id: int | None = None
 
@@ -303,10 +303,17 @@ class AnalysisOut(BaseModel):
     job: JobOut | None
 
 
+class SilIn(Strict):
+    v_avg: float = Field(default=6.5, gt=0, le=30, description="m/s")
+    k_low: float = Field(default=2.0, ge=0, le=1000)
+    k_high: float = Field(default=0.7, ge=0, le=1000)
+
+
 class DiagnosisIn(Strict):
     trial_ids: list[Id] = Field(min_length=1, max_length=1000)
-    design_id: Id | None = None
+    design_id: Id = Field(description="the design (plant revision and matching) the trials were run with")
     design_version: int | None = Field(default=None, ge=1, le=MAX_ID)
+    sil: SilIn | None = Field(default=None, description="the steer-into-lean controller; default the thesis's 6.5 / 2 / 0.7")
 
 
 class DiagnosisOut(BaseModel):
@@ -324,6 +331,24 @@ class SensitivityParams(Strict):
     relative_step: float = Field(default=1e-3, gt=0, le=0.1)
 
 
-class JobIn(Strict):
+class SensitivityJob(Strict):
+    """Sensitivity of the open-loop weave eigenvalue to every parameter (quick, in the worker)."""
+
     kind: Literal["sensitivity"]
     params: SensitivityParams
+
+
+class MatchSensitivityParams(Strict):
+    bicycle_id: Id
+    version: int | None = Field(default=None, ge=1, le=MAX_ID)
+    options: dict[str, Any] | None = Field(default=None, description="overrides of refbike.sensitivity.job.DEFAULT_OPTIONS")
+
+
+class MatchSensitivityJob(Strict):
+    """One-at-a-time and Sobol studies of a model-matching design (refbike.sensitivity, on Dask)."""
+
+    kind: Literal["match_sensitivity"]
+    params: MatchSensitivityParams
+
+
+JobIn = Annotated[SensitivityJob | MatchSensitivityJob, Field(discriminator="kind")]

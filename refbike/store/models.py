@@ -229,7 +229,7 @@ class Push(Base):
     user_id: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     finished_at: Mapped[datetime | None]
-    #: "pending", "succeeded", "failed" or "not_sent"
+    #: "pending", "succeeded", "failed", "unconfirmed" (link lost after ACTIVATE) or "not_sent"
     outcome: Mapped[str] = mapped_column(String(16))
     detail: Mapped[str] = mapped_column(Text, default="")
 

@@ -164,7 +164,7 @@ def seed_world(env: Env) -> dict[str, Any]:
                                                                                   "speed_mps": "3"}, headers=h).json()
     push = c.post(f"/api/devices/{device['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
     analysis = c.post(f"/api/trials/{trial['id']}/analyses", json={}, headers=h).json()
-    run = c.post("/api/diagnosis-runs", json={"trial_ids": [trial["id"]]}, headers=h).json()
+    run = c.post("/api/diagnosis-runs", json={"trial_ids": [trial["id"]], "design_id": design["id"]}, headers=h).json()
     job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bike["id"], "speeds": [4.0]}}, headers=h).json()
     return {"bike": bike["id"], "design": design["id"], "table": table["id"], "device": device["id"], "trial": trial["id"],
             "push": push["id"], "analysis": analysis["id"], "run": run["id"], "job": job["id"]}

@@ -145,3 +145,53 @@ def test_in_process_worker_runs_jobs_of_the_app(migrated_url: str) -> None:
 
 def test_registered_kinds() -> None:
     assert {"sensitivity", "push", "analysis", "diagnosis"} <= set(JOB_KINDS)
+
+
+SHARED = __import__("pathlib").Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-thesis-2024"
+
+
+def _upload_real(env: Env, names: list[str]) -> list[int]:
+    ids = []
+    for name in names:
+        path = next(SHARED.glob(f"*/{name}"))
+        ids.append(env.client.post("/api/trials", files={"file": (path.name, path.read_bytes())}, headers=env.h("reviewer")).json()["id"])
+    return ids
+
+
+@pytest.mark.skipif(not SHARED.exists(), reason="shared/data/sbw-thesis-2024 is not present")
+def test_analysis_job_fits_the_weave_of_a_stored_trial(env: Env) -> None:
+    (tid,) = _upload_real(env, ["eigen_mm_sil6.5n2_10.8kph.log"])
+    a = env.client.post(f"/api/trials/{tid}/analyses", json={}, headers=env.h("reviewer")).json()
+    run_one(env.sessions())
+    job = env.client.get(f"/api/analyses/{a['id']}", headers=env.h("viewer")).json()["job"]
+    assert job["status"] == "succeeded", job
+    fits = [w for w in job["result"]["weave"] if w["accepted"]]
+    sigma = sum(w["sigma"] for w in fits) / len(fits)
+    omega = sum(w["omega"] for w in fits) / len(fits)
+    # the thesis's own fits at 3 m/s, controller on: about -2.23 / 7.32 (domain brief section 4)
+    assert sigma == pytest.approx(-2.23, abs=0.4) and omega == pytest.approx(7.32, abs=0.5)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not SHARED.exists(), reason="shared/data/sbw-thesis-2024 is not present")
+def test_diagnosis_run_produces_the_contract_report(tmp_path) -> None:
+    from refbike.service.demo import thesis_plant_document
+    from refbike.service.migrate import upgrade
+
+    url = f"sqlite:///{tmp_path / 'diag.db'}"
+    upgrade(url)
+    for env in make_env(url):
+        c, h = env.client, env.h("designer")
+        bid = c.post("/api/bicycles", json={"document": thesis_plant_document()}, headers=h).json()["id"]
+        design = c.post("/api/designs", json={"name": "thesis", "bicycle_id": bid, "changes": {"c": 0.0763},
+                                              "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"], "solve_at": "each_speed"},
+                        headers=h).json()
+        ids = _upload_real(env, ["eigen_normal_sil6.5n2_10.8kph.log", "eigen_normal_sil6.5n2_14.4kph.log",
+                                 "eigen_mm_sil6.5n2_10.8kph.log", "eigen_mm_sil6.5n2_14.4kph.log"])
+        run = c.post("/api/diagnosis-runs", json={"trial_ids": ids, "design_id": design["id"]}, headers=env.h("reviewer")).json()
+        run_one(env.sessions())
+        job = c.get(f"/api/diagnosis-runs/{run['id']}", headers=h).json()["job"]
+        assert job["status"] == "succeeded", job["error"]
+        report = job["result"]
+        assert report["verdict"] in ("explained", "ambiguous", "no_significant_mismatch")
+        assert {"mismatch", "ranking", "fit"} <= set(report)

@@ -153,3 +153,38 @@ def test_openapi_documents_every_route_and_the_problem_schema(env: Env) -> None:
     assert len(schema["paths"]) >= 40
     put = schema["paths"]["/api/bicycles/{bicycle_id}"]["put"]
     assert "409" in put["responses"] and "403" in put["responses"]
+
+
+def test_push_to_the_simulated_bike_activates_the_table(env: Env) -> None:
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}", "--baud", "0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        c, h = env.client, env.h("designer")
+        speeds = [1.0 + 0.5 * i for i in range(9)]
+        table = c.post("/api/gain-tables", json={"name": "sim", "speeds": speeds, "F_total": [[-1.0, 2.0, -0.1, 0.01]] * 9,
+                                                 "G": [[0.0, 1.0]] * 9}, headers=h).json()
+        dev = c.post("/api/devices", json={"name": "simbike", "serial_url": f"socket://127.0.0.1:{port}"}, headers=h).json()
+        push = c.post(f"/api/devices/{dev['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
+        run_one(env.sessions())
+        done = c.get(f"/api/pushes/{push['id']}", headers=h).json()
+        assert done["outcome"] == "succeeded", done
+        job = c.get(f"/api/jobs/{done['job_id']}", headers=h).json()
+        assert job["result"]["result"]["outcome"] == "activated" and job["result"]["result"]["who"] == "designer"
+    finally:
+        bike.terminate()
+        bike.wait(10)

@@ -98,7 +98,7 @@ ROUTES: list[tuple[str, str, set[str], Req | None]] = [
     ("GET", "/api/jobs/{job_id}", ALL, None),
     # the creator of a job or an admin: jobs here are made by the designer (or by the admin itself)
     ("POST", "/api/jobs/{job_id}/cancel", DESIGN, lambda e, w, r: {"path": {"job_id": _fresh_job(e, w, r)}}),
-    ("POST", "/api/diagnosis-runs", TRIALS, lambda e, w, r: {"json": {"trial_ids": [w["trial"]]}}),
+    ("POST", "/api/diagnosis-runs", TRIALS, lambda e, w, r: {"json": {"trial_ids": [w["trial"]], "design_id": w["design"]}}),
     ("GET", "/api/diagnosis-runs", ALL, None),
     ("GET", "/api/diagnosis-runs/{run_id}", ALL, None),
 ]

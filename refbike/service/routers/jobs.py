@@ -32,7 +32,7 @@ def list_jobs(_: Reader, db: SessionDep, status: str | None = Query(default=None
     return [job_out(j) for j in db.scalars(query)]
 
 
-@router.post("/jobs", response_model=JobOut, status_code=202, summary="Start a study (sensitivity of the modes to each parameter)")
+@router.post("/jobs", response_model=JobOut, status_code=202, summary="Start a study: `sensitivity` (weave vs each parameter) or `match_sensitivity` (OAT + Sobol of a design)")
 def create_job(body: JobIn, user: DesignerUser, db: SessionDep) -> dict:
     repo.bicycle_revision(db, body.params.bicycle_id, body.params.version)
     job = submit_job(db, body.kind, body.params.model_dump(), user.id)
@@ -66,10 +66,9 @@ def create_diagnosis(body: DiagnosisIn, user: TrialsUser, db: SessionDep) -> dic
     missing = sorted(set(body.trial_ids) - set(db.scalars(select(Trial.id).where(Trial.id.in_(body.trial_ids)))))
     if missing:
         raise Problem(422, "Invalid request", f"no trial {missing[0]}", "trial_ids")
-    rev_id = None
-    if body.design_id is not None:
-        rev_id = repo.design_revision(db, body.design_id, body.design_version).id
-    job = submit_job(db, "diagnosis", {"trial_ids": body.trial_ids, "design_revision_id": rev_id}, user.id)
+    rev_id = repo.design_revision(db, body.design_id, body.design_version).id
+    params = {"trial_ids": body.trial_ids, "design_revision_id": rev_id, "sil": body.sil.model_dump() if body.sil else None}
+    job = submit_job(db, "diagnosis", params, user.id)
     run = DiagnosisRun(design_revision_id=rev_id, trial_ids=list(body.trial_ids), job_id=job.id, created_by=user.id)
     db.add(run)
     db.commit()
