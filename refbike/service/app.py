@@ -15,7 +15,7 @@ from refbike.service.db import make_engine, make_sessionmaker
 from refbike.service.jobs import Worker
 from refbike.service.problems import PROBLEM_RESPONSES, ProblemModel, install_problem_handlers, problem_response
 from refbike.service.settings import Settings
-from refbike.store.repositories import NotFound, VersionConflict
+from refbike.store.repositories import NotFound
 
 __all__ = ["create_app", "create_app_from_env", "API_PREFIX"]
 
@@ -29,7 +29,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     The schema is not created here: run ``alembic upgrade head`` (``refbike serve`` does it).
     """
     from refbike.service.routers import ROUTERS
-    from refbike.service.serializers import revision_out
 
     settings = settings or Settings()
     engine = make_engine(settings.sqlalchemy_url)
@@ -74,11 +73,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.exception_handler(NotFound)
     async def _not_found(_: Request, exc: NotFound) -> JSONResponse:
         return problem_response(404, "Not found", str(exc), exc.field)
-
-    @app.exception_handler(VersionConflict)
-    async def _conflict(_: Request, exc: VersionConflict) -> JSONResponse:
-        return problem_response(409, "Version conflict", str(exc) + "; merge your change into it and save again",
-                                "base_version", current=revision_out(exc.current))
 
     @app.get("/api/health", tags=["meta"], summary="Liveness and database check")
     def health() -> dict[str, str]:

@@ -195,3 +195,26 @@ def test_diagnosis_run_produces_the_contract_report(tmp_path) -> None:
         report = job["result"]
         assert report["verdict"] in ("explained", "ambiguous", "no_significant_mismatch")
         assert {"mismatch", "ranking", "fit"} <= set(report)
+
+
+@pytest.mark.slow
+def test_match_sensitivity_study_runs_as_a_job(tmp_path) -> None:
+    from refbike.service.demo import thesis_plant_document
+    from refbike.service.migrate import upgrade
+
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    upgrade(url)
+    for env in make_env(url):
+        c, h = env.client, env.h("designer")
+        bid = c.post("/api/bicycles", json={"document": thesis_plant_document()}, headers=h).json()["id"]
+        options = {"studies": ["oat"], "oat_points": 3, "names": ["IBxx", "mB"], "n_workers": 1}
+        job = c.post("/api/jobs", json={"kind": "match_sensitivity", "params": {"bicycle_id": bid, "options": options}}, headers=h).json()
+        bad = c.post("/api/jobs", json={"kind": "match_sensitivity", "params": {"bicycle_id": bid, "options": {"oat_points": 0}}},
+                     headers=h).json()
+        run_one(env.sessions())
+        run_one(env.sessions())
+        done = c.get(f"/api/jobs/{job['id']}", headers=h).json()
+        assert done["status"] == "succeeded", done["error"]
+        assert done["result"]["setup"]["names"] == ["IBxx", "mB"] and "oat" in done["result"]
+        refused = c.get(f"/api/jobs/{bad['id']}", headers=h).json()
+        assert refused["status"] == "failed" and refused["error"]["field"] == "options.oat_points"
