@@ -1,0 +1,203 @@
+"""The bike's loop as it really runs: 100 Hz sampling, zero-order hold, delay, sensor and motor errors.
+
+Predictions for the diagnosis come from this exact discrete-time model rather than from the
+continuous closed loop, because the hold alone moves the weave by about 0.2 1/s and 1-3 % in
+frequency at the speeds of the trials. With ``x = [phi, delta, phidot, deltadot]`` and sample
+period T the firmware computes at ``t_k``
+
+    u_k = F(v_m) S x_k + G(v_m) [0, h_k]      (h = measured hand torque, S = sensor scales)
+
+and the motor applies ``k u`` from ``t_k + tau`` to ``t_{k+1} + tau``. A delay ``tau = (d + f) T``
+(``0 <= f < 1``) splits each sample interval into a part driven by ``u_{k-d-1}`` and one by
+``u_{k-d}``; the loop state is ``[x_k, u_{k-1}, ..., u_{k-d-1}]``. Viscous friction (and the
+describing-function equivalent of Coulomb friction, ``4 tau / (pi * amplitude)``) acts on the
+continuous plant. Eigenvalues are mapped back to the s-plane by ``log(mu) / T``; frequency
+responses are the discrete transfer functions at ``exp(j w T)``, i.e. what a sampled sine fit of
+sampled signals measures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from refbike.dynamics.controllers import Controller
+from refbike.dynamics.parameters import ParameterSet
+from refbike.dynamics.whipple import state_space
+
+from .effects import Perturbation
+
+__all__ = ["MOTOR_SCOPES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response", "free_response"]
+
+#: what a motor torque factor scales: the whole command, or everything but the SIL torque
+MOTOR_SCOPES: tuple[str, ...] = ("all", "except_sil")
+
+
+def _expm(M: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Matrix exponential of a small matrix by scaling and squaring a Taylor series.
+
+    scipy's ``expm`` costs milliseconds per call on 5x5 matrices; the loop matrices here have
+    ``|A T|`` near 1, where 18 Taylor terms after scaling to norm 1/2 are exact to rounding.
+    """
+    norm = float(np.max(np.sum(np.abs(M), axis=0)))
+    s = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
+    X = M / (2.0**s)
+    term = np.eye(M.shape[0])
+    out = term.copy()
+    for k in range(1, 18):
+        term = term @ X / k
+        out += term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+def _zoh_integrals(A: NDArray[np.float64], b: NDArray[np.float64], T: float, f: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``Phi = e^{AT}``, and the input integrals of the late (first f T) and on-time parts."""
+    n = A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n] = A
+    aug[:n, n] = b
+    E_full = _expm(aug * T)
+    Phi = E_full[:n, :n]
+    if f <= 0:
+        return Phi, np.zeros(n), E_full[:n, n]
+    E_late = _expm(aug * (f * T))  # input applied during [0, fT): the previous command
+    E_rest = _expm(aug * ((1 - f) * T))
+    late = E_rest[:n, :n] @ E_late[:n, n]
+    return Phi, late, E_rest[:n, n]
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """One closed loop at one speed in discrete time: ``z+ = M z + N h``, ``y = C z``.
+
+    Attributes
+    ----------
+    M : ndarray (n, n)
+    N : ndarray (n,)
+        From the measured hand torque, N m.
+    C : ndarray (2, n)
+        Measured lean rate (rad/s) and fork angle (rad).
+    T : float
+        Sample period, s.
+    lean_kick : ndarray (n,)
+        State jump of a unit lean-torque impulse (N m s), for impulse responses.
+    """
+
+    M: NDArray[np.float64]
+    N: NDArray[np.float64]
+    C: NDArray[np.float64]
+    T: float
+    lean_kick: NDArray[np.float64]
+
+
+def sampled_loop(nominal: ParameterSet, controller: Controller, speed: float, perturbation: Perturbation,
+                 *, extra_viscous: float = 0.0, motor_scope: str = "all", rate_hz: float = 100.0) -> SampledLoop:
+    """Build the sampled loop of ``controller`` (designed from ``nominal``) on the true bicycle.
+
+    Parameters
+    ----------
+    nominal : ParameterSet
+    controller : Controller
+    speed : float
+        True speed, m/s.
+    perturbation : Perturbation
+    extra_viscous : float
+        Added steer damping, N m s/rad (e.g. a Coulomb friction's describing-function equivalent).
+    motor_scope : {"all", "except_sil"}
+        What the motor torque factor scales.
+    rate_hz : float
+        Loop rate, Hz.
+    """
+    if motor_scope not in MOTOR_SCOPES:
+        raise ValueError(f"motor_scope: must be one of {MOTOR_SCOPES}, got {motor_scope!r}")
+    p = perturbation
+    T = 1.0 / rate_hz
+    A, B = state_space(p.true_plant(nominal), np.array([speed]))
+    A, B = A[0].copy(), np.asarray(B).reshape(4, 2)
+    b = B[:, 1].copy()
+    A[:, 3] -= b * (p.viscous + extra_viscous)
+    d, f = divmod(p.delay / T, 1.0)
+    d = int(d)
+    if f > 1 - 1e-9:
+        d, f = d + 1, 0.0
+    Phi, late, on_time = _zoh_integrals(A, b, T, f)
+
+    v_m = np.array([float(p.measured_speed(speed))])
+    F, G = controller.gains(v_m)
+    F, g = F[0] * p.sensor_scale, G[0, 1]
+    k = p.motor_gain
+    if motor_scope == "all":
+        K, gk, K_fixed = k * F, k * g, np.zeros(4)
+    else:
+        sil = getattr(controller, "sil", None)
+        F_sil = sil.feedback(v_m)[0] * p.sensor_scale if sil is not None else np.zeros(4)
+        K, gk, K_fixed = k * (F - F_sil), k * g, F_sil
+    K = K + K_fixed  # applied torque per measured state
+
+    # loop state z = [x, u_{k-1}, ..., u_{k-d-1}] (u = applied torque, delays d+1 slots)
+    slots = d + 1
+    n = 4 + slots
+    M = np.zeros((n, n))
+    N = np.zeros(n)
+    # x+ = Phi x + late u_{k-d-1} + on_time u_{k-d}
+    M[:4, :4] = Phi
+    M[:4, 4 + d] += late  # u_{k-d-1} is slot d (0-based: slot i holds u_{k-1-i})
+    if d == 0:
+        M[:4, :4] += np.outer(on_time, K)
+        N[:4] += on_time * gk
+    else:
+        M[:4, 4 + d - 1] += on_time
+    # shift register: new slot 0 = u_k, slot i = old slot i-1
+    M[4, :4] = K
+    N[4] = gk
+    for i in range(1, slots):
+        M[4 + i, 4 + i - 1] = 1.0
+    C = np.zeros((2, n))
+    C[0, 2] = p.gyro_scale
+    C[1, 1] = p.fork_scale
+    kick = np.zeros(n)
+    kick[:4] = B[:, 0]
+    return SampledLoop(M, N, C, T, kick)
+
+
+def discrete_weave(loop: SampledLoop, near: complex) -> complex:
+    """The s-plane eigenvalue of the sampled loop nearest ``near`` (upper half plane), 1/s."""
+    mu = np.linalg.eigvals(loop.M)
+    mu = mu[np.abs(mu) > 1e-12]
+    s = np.log(mu.astype(complex)) / loop.T
+    s = s[s.imag > 0] if np.any(s.imag > 0) else s
+    return complex(s[np.argmin(np.abs(s - near))])
+
+
+def discrete_bode(loop: SampledLoop, frequencies_hz: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gain (dB) from measured hand torque to measured lean rate and fork angle, shape (2, m)."""
+    f = np.asarray(frequencies_hz, dtype=float).reshape(-1)
+    z = np.exp(2j * np.pi * f * loop.T)
+    n = loop.M.shape[0]
+    H = np.empty((2, f.size), dtype=complex)
+    for i, zi in enumerate(z):
+        H[:, i] = loop.C @ np.linalg.solve(zi * np.eye(n) - loop.M, loop.N)
+    with np.errstate(divide="ignore"):
+        gain = 20 * np.log10(np.abs(H))
+    return gain, np.degrees(np.angle(H))
+
+
+def impulse_response(loop: SampledLoop, n_samples: int) -> NDArray[np.float64]:
+    """Measured lean rate after a unit lean-torque impulse at t = 0, shape (n_samples,)."""
+    z = np.zeros(loop.M.shape[0])
+    z[:4] = loop.lean_kick[:4]
+    return free_response(loop, z, n_samples)
+
+
+def free_response(loop: SampledLoop, z0: NDArray[np.float64], n_samples: int) -> NDArray[np.float64]:
+    """Measured lean rate of the unforced loop from loop state ``z0``, shape (n_samples,)."""
+    z = np.array(z0, dtype=float)
+    out = np.empty(n_samples)
+    for k in range(n_samples):
+        out[k] = loop.C[0] @ z
+        z = loop.M @ z
+    return out

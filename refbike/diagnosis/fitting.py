@@ -1,0 +1,238 @@
+"""Hypotheses, their joint fit to every observation, and the penalised criterion that ranks them.
+
+A hypothesis is one or more *components*, each an effect of the contract's vocabulary with its
+free parameters, start values and physical bounds. :func:`fit_hypothesis` fits all components
+at once to all observations of both controller states (robust least squares on residuals
+standardised by the trial-to-trial scatter), and returns the parameters, 95 % intervals from the
+Jacobian, the robust chi-square and BIC = chi2 + k ln n.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from refbike.dynamics.feasibility import check_feasibility
+from refbike.dynamics.parameters import REQUIRED_NAMES, ParameterSet
+
+from .effects import Effect, make_effect, perturbation
+from .observations import Observations
+from .predict import Model, Prediction, Setting, error_measures, predict
+
+__all__ = ["Component", "Hypothesis", "FitResult", "single_components", "fit_hypothesis", "residuals", "LOSS_SCALE"]
+
+#: residuals beyond this many scatter units count linearly (soft L1), so outlying windows cannot dominate
+LOSS_SCALE = 3.0
+
+
+@dataclass(frozen=True)
+class Component:
+    """One effect with free parameters.
+
+    Attributes
+    ----------
+    effect : str
+        Contract name, e.g. ``"steer_viscous_friction"`` or ``"parameter_error"``.
+    keys : tuple of str
+        Parameter names in the contract (for ``parameter_error``: the benchmark parameter).
+    start, lower, upper : tuple of float
+        Start values and hard bounds (contract units).
+    scope : str
+        ``motor_torque_gain`` only: what the factor scales (``all`` or ``except_sil``).
+    """
+
+    effect: str
+    keys: tuple[str, ...]
+    start: tuple[float, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    scope: str = "all"
+
+    @property
+    def label(self) -> str:
+        if self.effect == "parameter_error":
+            return f"parameter_error({self.keys[0]})"
+        if self.effect == "motor_torque_gain" and self.scope != "all":
+            return f"motor_torque_gain[{self.scope}]"
+        return self.effect
+
+    def make(self, values: Sequence[float]) -> Effect:
+        return make_effect(self.effect, dict(zip(self.keys, map(float, values))))
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """A model made of components (fitted jointly)."""
+
+    components: tuple[Component, ...]
+
+    @property
+    def label(self) -> str:
+        return " + ".join(c.label for c in self.components) or "nominal"
+
+    @property
+    def n_parameters(self) -> int:
+        return sum(len(c.keys) for c in self.components)
+
+    def split(self, x: Sequence[float]) -> list[Sequence[float]]:
+        out, i = [], 0
+        for c in self.components:
+            out.append(x[i:i + len(c.keys)])
+            i += len(c.keys)
+        return out
+
+    def model(self, x: Sequence[float]) -> Model:
+        effects = [c.make(v) for c, v in zip(self.components, self.split(x))]
+        p = perturbation(effects)
+        scope = next((c.scope for c in self.components if c.effect == "motor_torque_gain"), "all")
+        return Model(perturbation=p, coulomb=p.coulomb, motor_scope=scope)
+
+
+def _parameter_range(nominal: ParameterSet, name: str) -> tuple[float, float]:
+    """Physically bounded range of a parameter error: 1.5 x its uncertainty, else +/- 30 %."""
+    value = nominal[name]
+    if name in nominal.uncertainty and any(nominal.uncertainty[name]):
+        minus, plus = nominal.uncertainty[name]
+        lo, hi = value - 1.5 * minus, value + 1.5 * plus
+    else:
+        lo, hi = sorted((0.7 * value, 1.3 * value))
+    positive = name.startswith(("m", "I")) and not name.endswith("xz") or name in ("w", "rR", "rF")
+    if positive:
+        lo = max(lo, 0.1 * abs(value))
+    if lo == hi:
+        lo, hi = value - 0.01, value + 0.01
+    return lo, hi
+
+
+def single_components(nominal: ParameterSet, parameters: Sequence[str] | None = None) -> list[Component]:
+    """Every single-effect component of the vocabulary (tyre slip not yet: no model of it).
+
+    Parameter errors are offered for ``parameters`` (default: every parameter of the linear
+    model except g).
+    """
+    comps = [
+        Component("steer_viscous_friction", ("c",), (0.2,), (0.0,), (3.0,)),
+        Component("steer_coulomb_friction", ("tau",), (0.1,), (0.0,), (2.0,)),
+        Component("motor_torque_gain", ("k",), (0.9,), (0.3,), (2.0,), scope="all"),
+        Component("motor_torque_gain", ("k",), (0.9,), (0.3,), (2.0,), scope="except_sil"),
+        Component("fork_encoder_scale", ("s",), (0.9,), (0.5,), (1.5,)),
+        Component("lean_rate_gyro_scale", ("s",), (0.95,), (0.5,), (1.5,)),
+        Component("speed_sensor_calibration", ("slope", "offset"), (1.02, 0.0), (0.8, -0.5), (1.25, 0.5)),
+        Component("control_delay", ("tau",), (0.01,), (0.0,), (0.06,)),
+    ]
+    names = [n for n in (parameters or REQUIRED_NAMES) if n != "g"]
+    for name in names:
+        lo, hi = _parameter_range(nominal, name)
+        start = min(max(nominal[name], lo), hi)
+        comps.append(Component("parameter_error", (name,), (start,), (lo,), (hi,)))
+    return comps
+
+
+def residuals(obs: Observations, pred: Prediction, use_speed: bool) -> NDArray[np.float64]:
+    """Standardised residuals (observed - predicted) / scatter, all observations stacked."""
+    sc = obs.scatter
+    parts = [
+        (np.array([o.sigma for o in obs.weave]) - pred.sigma) / sc["sigma"],
+        (np.array([o.omega for o in obs.weave]) - pred.omega) / sc["omega"],
+        (np.array([o.lean_rate_db for o in obs.bode]) - pred.lean_rate_db) / sc["bode_db"],
+        (np.array([o.fork_angle_db for o in obs.bode]) - pred.fork_angle_db) / sc["bode_db"],
+    ]
+    if use_speed:
+        parts.append((obs.speed_logged - pred.speed_logged) / sc["speed"])
+    r = np.concatenate(parts)
+    return np.where(np.isfinite(r), r, 50.0)
+
+
+def robust_chi2(r: NDArray[np.float64]) -> float:
+    """Twice scipy's soft-L1 cost: ~ chi-square for small residuals, linear beyond LOSS_SCALE."""
+    z = (r / LOSS_SCALE) ** 2
+    return float(2 * LOSS_SCALE**2 * np.sum(np.sqrt(1 + z) - 1))
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A fitted hypothesis.
+
+    Attributes
+    ----------
+    hypothesis : Hypothesis
+    x : ndarray
+        Fitted parameters (concatenated over components).
+    ci95 : ndarray, shape (k, 2)
+    chi2 : float
+        Robust chi-square of the standardised residuals.
+    bic : float
+        ``chi2 + k ln n``.
+    errors : dict
+        The contract's error measures under this model (rad/s, dB).
+    feasible : bool
+        Whether a parameter error leaves a physically feasible bicycle.
+    """
+
+    hypothesis: Hypothesis
+    x: NDArray[np.float64]
+    ci95: NDArray[np.float64]
+    chi2: float
+    bic: float
+    errors: dict[str, float]
+    prediction: Prediction
+    feasible: bool = True
+    n_obs: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def effects(self) -> list[dict[str, Any]]:
+        """The contract's ``effects`` list with parameters and 95 % intervals."""
+        out = []
+        for comp, values, ci in zip(self.hypothesis.components, self.hypothesis.split(self.x), self.hypothesis.split(self.ci95)):
+            entry: dict[str, Any] = {"effect": comp.effect, "parameters": dict(zip(comp.keys, map(float, values))),
+                                     "ci95": {k: [float(a), float(b)] for k, (a, b) in zip(comp.keys, ci)}}
+            if comp.effect == "motor_torque_gain":
+                entry["scope"] = comp.scope
+            out.append(entry)
+        return out
+
+
+def fit_hypothesis(setting: Setting, obs: Observations, hypothesis: Hypothesis, *, bias: NDArray[np.complex128] | None = None,
+                   use_speed: bool = False, start: Sequence[float] | None = None, max_nfev: int | None = None) -> FitResult:
+    """Fit a hypothesis jointly to every observation (robust, bounded least squares)."""
+    lo = np.array([v for c in hypothesis.components for v in c.lower], dtype=float)
+    hi = np.array([v for c in hypothesis.components for v in c.upper], dtype=float)
+    x0 = np.array(start if start is not None else [v for c in hypothesis.components for v in c.start], dtype=float)
+    x0 = np.clip(x0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+    width = hi - lo
+
+    def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return residuals(obs, predict(setting, hypothesis.model(x), obs, bias), use_speed)
+
+    if hypothesis.n_parameters:
+        # the scatter makes parameters meaningful to ~1e-3 of their range: no point polishing further
+        sol = least_squares(fun, x0, bounds=(lo, hi), loss="soft_l1", f_scale=LOSS_SCALE, x_scale=width / 10,
+                            diff_step=1e-4, ftol=1e-5, xtol=1e-5, gtol=1e-8,
+                            max_nfev=max_nfev or 10 + 5 * hypothesis.n_parameters)
+        x, r, J = sol.x, sol.fun, sol.jac
+    else:
+        x, r, J = x0, fun(x0), np.zeros((0, 0))
+    chi2 = robust_chi2(r)
+    n = r.size
+    k = hypothesis.n_parameters
+    ci = np.zeros((k, 2))
+    if k:
+        dof = max(n - k, 1)
+        scale = max(chi2 / dof, 1.0)
+        try:
+            cov = np.linalg.pinv(J.T @ J) * scale
+            half = 1.96 * np.sqrt(np.clip(np.diag(cov), 0, None))
+        except np.linalg.LinAlgError:
+            half = np.full(k, np.inf)
+        ci = np.column_stack([x - half, x + half])
+    model = hypothesis.model(x)
+    pred = predict(setting, model, obs, bias)
+    feasible = True
+    if model.perturbation.plant_changes:
+        feasible = check_feasibility(model.perturbation.true_plant(setting.nominal)).feasible
+    return FitResult(hypothesis, x, ci, chi2, chi2 + k * math.log(n), error_measures(obs, pred), pred, feasible, n)

@@ -1,0 +1,102 @@
+"""Where the recordings and the model disagree, in plain statements.
+
+Per observable (weave real and imaginary part against speed; lean-rate gain, fork-angle gain
+and their ratio against frequency; the on-minus-off difference of each) the residuals of a
+condition are averaged and standardised by the trial-to-trial scatter (``z = mean / (s / sqrt n)``);
+runs of neighbouring conditions with ``|z| >= threshold`` become one statement with its range,
+mean size and largest z.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .observations import Observations
+from .predict import Prediction
+
+__all__ = ["localise", "Z_THRESHOLD"]
+
+Z_THRESHOLD = 3.0
+
+
+def _condition_means(keys: list[float], values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ks = np.array(keys)
+    uniq = np.unique(np.round(ks, 2))
+    means = np.array([values[np.round(ks, 2) == u].mean() for u in uniq])
+    counts = np.array([np.sum(np.round(ks, 2) == u) for u in uniq])
+    return uniq, means, counts
+
+
+def _runs(where: np.ndarray, x: np.ndarray, mean: np.ndarray, z: np.ndarray, observable: str, controller: str,
+          unit: str, threshold: float) -> list[dict[str, Any]]:
+    out = []
+    flagged = np.abs(z) >= threshold
+    i = 0
+    while i < len(x):
+        if not flagged[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < len(x) and flagged[j + 1] and np.sign(z[j + 1]) == np.sign(z[i]):
+            j += 1
+        span = f"{x[i]:g} {unit}" if i == j else f"{x[i]:g}-{x[j]:g} {unit}"
+        k = i + int(np.argmax(np.abs(z[i:j + 1])))
+        out.append({"observable": observable, "controller": controller, "where": span,
+                    "size": float(np.mean(mean[i:j + 1])), "z": float(z[k])})
+        i = j + 1
+    return out
+
+
+def localise(obs: Observations, pred: Prediction, threshold: float = Z_THRESHOLD) -> list[dict[str, Any]]:
+    """Mismatch statements, largest |z| first.
+
+    Returns
+    -------
+    list of dict
+        ``observable`` (``weave_real``, ``weave_imag``, ``lean_rate_gain``, ``fork_angle_gain``,
+        ``gain_ratio``, ``*_on_minus_off``), ``controller``, ``where`` (range and unit), ``size``
+        (mean observed - predicted, rad/s or dB) and ``z``.
+    """
+    sc = obs.scatter
+    statements: list[dict[str, Any]] = []
+    per_ctl: dict[str, dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+    for ctl in obs.controllers():
+        w = [i for i, o in enumerate(obs.weave) if o.controller == ctl]
+        b = [i for i, o in enumerate(obs.bode) if o.controller == ctl]
+        series: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        if w:
+            speeds = [obs.weave[i].speed for i in w]
+            series["weave_real"] = _condition_means(speeds, np.array([obs.weave[i].sigma for i in w]) - pred.sigma[w])
+            series["weave_imag"] = _condition_means(speeds, np.array([obs.weave[i].omega for i in w]) - pred.omega[w])
+        if b:
+            freqs = [round(obs.bode[i].frequency_hz * 10) / 10 for i in b]
+            lean = np.array([obs.bode[i].lean_rate_db for i in b]) - pred.lean_rate_db[b]
+            fork = np.array([obs.bode[i].fork_angle_db for i in b]) - pred.fork_angle_db[b]
+            series["lean_rate_gain"] = _condition_means(freqs, lean)
+            series["fork_angle_gain"] = _condition_means(freqs, fork)
+            series["gain_ratio"] = _condition_means(freqs, lean - fork)
+        per_ctl[ctl] = series
+        for name, (x, mean, n) in series.items():
+            s = sc["sigma"] if name == "weave_real" else sc["omega"] if name == "weave_imag" else sc["bode_db"]
+            if name == "gain_ratio":
+                s = s * np.sqrt(2.0)
+            unit = "m/s" if name.startswith("weave") else "Hz"
+            statements += _runs(x, x, mean, mean / (s / np.sqrt(n)), name, ctl, unit, threshold)
+    if {"sil", "mm"} <= set(per_ctl):
+        for name in ("weave_real", "weave_imag", "lean_rate_gain", "fork_angle_gain"):
+            if name not in per_ctl["sil"] or name not in per_ctl["mm"]:
+                continue
+            x_off, m_off, n_off = per_ctl["sil"][name]
+            x_on, m_on, n_on = per_ctl["mm"][name]
+            common = np.intersect1d(x_off, x_on)
+            if common.size == 0:
+                continue
+            io, ii = np.searchsorted(x_off, common), np.searchsorted(x_on, common)
+            diff = m_on[ii] - m_off[io]
+            s = sc["sigma"] if name == "weave_real" else sc["omega"] if name == "weave_imag" else sc["bode_db"]
+            se = s * np.sqrt(1 / n_on[ii] + 1 / n_off[io])
+            unit = "m/s" if name.startswith("weave") else "Hz"
+            statements += _runs(common, common, diff, diff / se, f"{name}_on_minus_off", "mm-sil", unit, threshold)
+    return sorted(statements, key=lambda s: -abs(s["z"]))

@@ -1,0 +1,186 @@
+"""What an experiment measured, as flat observations with their trial-to-trial scatter.
+
+An observation is one identified value of one window: a weave eigenvalue of an impulse window, a
+pair of Bode gains of a sine window, and for every window the speed the bike logged (its wheel
+sensor) against the treadmill speed of the manifest. Scatter is estimated from the data
+themselves (pooled within-condition spread for weave and speed, the spread about a smooth curve
+for Bode gains), so residuals can be standardised without trusting any model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from refbike.trials.analysis import ExperimentAnalysis, analyse_experiment
+from refbike.trials.manifest import Experiment
+from refbike.trials.reader import read_recording
+
+__all__ = ["WeaveObservation", "BodeObservation", "Observations", "collect_observations"]
+
+#: a sine window whose output is less sinusoidal than this (share of variance) is not a Bode point
+MIN_COHERENCE = 0.5
+#: lower limits of the scatter (rad/s, rad/s, dB, m/s): no observation is trusted beyond these
+SCATTER_FLOOR = {"sigma": 0.1, "omega": 0.1, "bode_db": 0.25, "speed": 0.01}
+
+
+@dataclass(frozen=True)
+class WeaveObservation:
+    """One identified weave eigenvalue."""
+
+    controller: str
+    speed: float
+    sigma: float
+    omega: float
+    window_rows: int
+    fork_rate_amplitude: float
+    file: str
+    #: measured [phi, delta, phidot, deltadot] at the window's first row, and the fork command before it
+    start_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    previous_command: float = 0.0
+
+
+@dataclass(frozen=True)
+class BodeObservation:
+    """Gains of one sine window, dB (lean rate re 1 rad/s/N m, fork angle re 1 rad/N m)."""
+
+    controller: str
+    speed: float
+    frequency_hz: float
+    lean_rate_db: float
+    fork_angle_db: float
+    fork_rate_amplitude: float
+    file: str
+
+
+@dataclass(frozen=True)
+class Observations:
+    """Everything the diagnosis compares against.
+
+    Attributes
+    ----------
+    weave, bode : tuple
+    speed_true, speed_logged : ndarray
+        Per window: manifest (treadmill) speed and mean logged sensor speed, m/s.
+    scatter : dict of str to float
+        ``sigma``, ``omega`` (rad/s), ``bode_db`` (dB), ``speed`` (m/s).
+    impulse_window_rows : int
+        Typical impulse window length (rows), for like-for-like predictions.
+    """
+
+    weave: tuple[WeaveObservation, ...]
+    bode: tuple[BodeObservation, ...]
+    speed_true: NDArray[np.float64]
+    speed_logged: NDArray[np.float64]
+    scatter: dict[str, float]
+    impulse_window_rows: int = 100
+    rejected: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def controllers(self) -> list[str]:
+        return sorted({o.controller for o in self.weave} | {o.controller for o in self.bode})
+
+
+def _pooled_std(groups: dict[Any, list[float]]) -> float:
+    """Pooled within-group standard deviation (NaN when no group has two values)."""
+    ss, dof = 0.0, 0
+    for values in groups.values():
+        if len(values) >= 2:
+            a = np.asarray(values)
+            ss += float(np.sum((a - a.mean()) ** 2))
+            dof += a.size - 1
+    return float(np.sqrt(ss / dof)) if dof else float("nan")
+
+
+def _bode_scatter(bode: tuple[BodeObservation, ...]) -> float:
+    """Trial-to-trial spread of Bode gains (dB).
+
+    Windows of the same file are repeated measurements at one frequency: their pooled spread is
+    used when there are any; otherwise the robust (MAD) spread of second differences along
+    frequency, which a smooth response barely contributes to.
+    """
+    groups: dict[Any, list[float]] = {}
+    for o in bode:
+        groups.setdefault((o.file, "lean"), []).append(o.lean_rate_db)
+        groups.setdefault((o.file, "fork"), []).append(o.fork_angle_db)
+    # robust pooling: one transient window in a file must not inflate everyone's scatter
+    devs = [d for v in groups.values() if len(v) >= 2
+            for d in (np.asarray(v) - np.median(v)) * np.sqrt(len(v) / (len(v) - 1))]
+    if len(devs) >= 4:
+        return float(1.4826 * np.median(np.abs(devs)))
+    spreads = []
+    for ctl in {o.controller for o in bode}:
+        obs = sorted((o for o in bode if o.controller == ctl), key=lambda o: o.frequency_hz)
+        for key in ("lean_rate_db", "fork_angle_db"):
+            y = np.array([getattr(o, key) for o in obs])
+            if y.size >= 4:
+                d2 = np.diff(y, 2) / np.sqrt(6.0)
+                spreads.append(1.4826 * np.median(np.abs(d2 - np.median(d2))))
+    return float(np.mean(spreads)) if spreads else float("nan")
+
+
+def _amplitude(x: NDArray[np.float64]) -> float:
+    """Peak amplitude of a roughly sinusoidal signal from its RMS about the mean."""
+    return float(np.sqrt(2.0) * np.std(x)) if x.size else float("nan")
+
+
+def collect_observations(experiment: Experiment, analysis: ExperimentAnalysis | None = None) -> Observations:
+    """Turn an analysed experiment into observations.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    analysis : ExperimentAnalysis, optional
+        The trials' analysis (default: :func:`refbike.trials.analysis.analyse_experiment`).
+    """
+    analysis = analysis or analyse_experiment(experiment)
+    weave: list[WeaveObservation] = []
+    bode: list[BodeObservation] = []
+    v_true: list[float] = []
+    v_logged: list[float] = []
+    rows: list[int] = []
+    rejected = 0
+    for trial, result in zip(experiment.trials, analysis.trials):
+        rec = read_recording(trial.file, metadata=trial.metadata, sample_rate_hz=experiment.sample_rate_hz)
+        ctl = trial.controller or "sil"
+        for window, entry in zip(result.windows, result.weave or result.bode):
+            seg = slice(window.start, window.stop)
+            v_true.append(float(trial.speed_mps))
+            v_logged.append(float(np.mean(rec["speed"][seg])))
+            amp = _amplitude(rec["fork_rate"][seg])
+            if result.kind == "impulse":
+                if not entry.get("accepted", True):
+                    rejected += 1
+                    continue
+                k = window.start
+                state = tuple(float(rec[c][k]) for c in ("lean_angle", "fork_angle", "lean_rate", "fork_rate"))
+                previous = float(rec["command_fork"][k - 1]) if k > 0 else 0.0
+                weave.append(WeaveObservation(ctl, float(trial.speed_mps), float(entry["sigma"]), float(entry["omega"]),
+                                              window.stop - window.start, amp, result.file, state, previous))
+                rows.append(window.stop - window.start)
+            else:
+                coherence = min(entry.get("coherence", {}).values() or [1.0])
+                if not (np.isfinite(entry["lean_rate_db"]) and np.isfinite(entry["fork_angle_db"])) \
+                        or coherence < MIN_COHERENCE:
+                    rejected += 1
+                    continue
+                bode.append(BodeObservation(ctl, float(trial.speed_mps), float(entry["frequency_hz"]),
+                                            float(entry["lean_rate_db"]), float(entry["fork_angle_db"]), amp,
+                                            result.file))
+    groups_s: dict[Any, list[float]] = {}
+    groups_w: dict[Any, list[float]] = {}
+    for o in weave:
+        groups_s.setdefault((o.controller, o.speed), []).append(o.sigma)
+        groups_w.setdefault((o.controller, o.speed), []).append(o.omega)
+    vt, vl = np.array(v_true), np.array(v_logged)
+    speed_groups: dict[Any, list[float]] = {}
+    for a, b in zip(vt, vl):
+        speed_groups.setdefault(a, []).append(b)
+    raw = {"sigma": _pooled_std(groups_s), "omega": _pooled_std(groups_w), "bode_db": _bode_scatter(tuple(bode)),
+           "speed": _pooled_std(speed_groups)}
+    scatter = {k: float(max(v, SCATTER_FLOOR[k])) if np.isfinite(v) else SCATTER_FLOOR[k] * 4 for k, v in raw.items()}
+    return Observations(tuple(weave), tuple(bode), vt, vl, scatter,
+                        int(np.median(rows)) if rows else 100, rejected, {"raw_scatter": raw})

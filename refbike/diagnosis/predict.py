@@ -1,0 +1,210 @@
+"""Predictions of every observation for a hypothesis, like for like with the recordings.
+
+For each condition (controller, speed, and frequency for Bode) the sampled loop of
+:mod:`refbike.diagnosis.discrete` gives the weave eigenvalue and the Bode gains. The weave is
+then passed through the same estimator as the recordings: the loop's own impulse response is
+fitted with :func:`refbike.trials.weave_fit.fit_weave` over a window of the recordings' length,
+starting at the first lean-rate peak, and the estimator's bias (fit minus eigenvalue) is added to
+the eigenvalue. The bias is recomputed when asked (it changes slowly with the hypothesis), which
+keeps a fit cheap and still like for like.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from refbike.dynamics.controllers import Controller
+from refbike.dynamics.modes import eigen_sweep
+from refbike.dynamics.parameters import ParameterSet
+from refbike.trials.weave_fit import fit_weave
+
+from .discrete import discrete_bode, discrete_weave, free_response, sampled_loop
+from .effects import EffectLoop, Perturbation
+from .observations import Observations
+
+__all__ = ["CachedController", "Setting", "Model", "Prediction", "predict", "estimator_bias", "error_measures"]
+
+
+class CachedController:
+    """A controller whose gains are memoised by speed (model matching re-solves per speed)."""
+
+    def __init__(self, controller: Controller) -> None:
+        self.controller = controller
+        self.sil = getattr(controller, "sil", None)
+        self._cache: dict[tuple[float, ...], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+
+    def gains(self, speeds: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        key = tuple(np.round(v, 12).tolist())
+        if key not in self._cache:
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            F, G = self.controller.gains(v)
+            self._cache[key] = (F, G)
+        F, G = self._cache[key]
+        return F.copy(), G.copy()
+
+
+@dataclass(frozen=True)
+class Setting:
+    """The experiment's fixed facts: nominal plant, controllers as designed, loop rate."""
+
+    nominal: ParameterSet
+    controllers: Mapping[str, Controller]
+    rate_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        cached = {k: c if isinstance(c, CachedController) else CachedController(c) for k, c in self.controllers.items()}
+        object.__setattr__(self, "controllers", cached)
+
+
+@dataclass(frozen=True)
+class Model:
+    """One hypothesis made concrete: a perturbation, Coulomb friction and the motor's scope."""
+
+    perturbation: Perturbation = field(default_factory=Perturbation)
+    coulomb: float = 0.0
+    motor_scope: str = "all"
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Predicted values aligned with the observations (weave: sigma, omega; bode: lean, fork dB)."""
+
+    sigma: NDArray[np.float64]
+    omega: NDArray[np.float64]
+    lean_rate_db: NDArray[np.float64]
+    fork_angle_db: NDArray[np.float64]
+    speed_logged: NDArray[np.float64]
+
+
+def _conditions(obs: Observations) -> tuple[dict[tuple[str, float], list[int]], dict[tuple[str, float, float], list[int]]]:
+    weave: dict[tuple[str, float], list[int]] = {}
+    for i, o in enumerate(obs.weave):
+        weave.setdefault((o.controller, o.speed), []).append(i)
+    bode: dict[tuple[str, float, float], list[int]] = {}
+    for i, o in enumerate(obs.bode):
+        bode.setdefault((o.controller, o.speed, round(o.frequency_hz, 3)), []).append(i)
+    return weave, bode
+
+
+def _equivalent_viscous(coulomb: float, amplitude: float) -> float:
+    """Describing function of Coulomb friction at steer-rate amplitude ``amplitude`` (rad/s)."""
+    if coulomb <= 0:
+        return 0.0
+    return 4.0 * coulomb / (np.pi * max(amplitude, 1e-3))
+
+
+def _continuous_weave(setting: Setting, model: Model, controller: str, speeds: Sequence[float]) -> dict[float, complex]:
+    loop = EffectLoop(setting.nominal, setting.controllers[controller], model.perturbation)
+    grid = np.unique(np.concatenate([np.linspace(min(speeds), max(speeds), 2), np.asarray(speeds, dtype=float)]))
+    sweep = eigen_sweep(loop, grid if grid.size > 1 else np.array([grid[0] - 0.1, grid[0]]), critical_speeds=False)
+    out = {}
+    for v in speeds:
+        z = sweep.modes["weave"][int(np.argmin(np.abs(sweep.speeds - v)))]
+        out[v] = complex(z) if np.isfinite(z) else complex(-1.0, 6.0)
+    return out
+
+
+def estimator_bias(setting: Setting, model: Model, obs: Observations, method: str = "default",
+                   per_condition: int = 3) -> NDArray[np.complex128]:
+    """Estimator bias per weave observation: fit of the model's own response minus its eigenvalue.
+
+    The model's free response starts from the state the bike logged at the window's first row
+    (sensor scales removed, the previous fork command in the delay line) and runs for the
+    window's length; it is fitted with the recordings' estimator. So the prediction sees the same
+    mix of modes, window and estimator as the recording.
+
+    Returns
+    -------
+    ndarray, shape (n_weave,), complex
+        sigma and omega bias (1/s); 0 where the model's response could not be fitted.
+    """
+    weave_cond, _ = _conditions(obs)
+    bias = np.zeros(len(obs.weave), dtype=complex)
+    p = model.perturbation
+    for ctl in {c for c, _ in weave_cond}:
+        speeds = sorted(v for c, v in weave_cond if c == ctl)
+        near = _continuous_weave(setting, model, ctl, speeds)
+        for v in speeds:
+            idx = weave_cond[(ctl, v)]
+            amp = float(np.mean([obs.weave[i].fork_rate_amplitude for i in idx]))
+            loop = sampled_loop(setting.nominal, setting.controllers[ctl], v, p,
+                                extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
+                                rate_hz=setting.rate_hz)
+            lam = discrete_weave(loop, near[v])
+            # a few representative windows per condition (first, middle, last): the bias varies
+            # little between pushes of one condition, and each fit costs milliseconds
+            picks = idx if len(idx) <= per_condition else [idx[int(round(k))] for k in np.linspace(0, len(idx) - 1, per_condition)]
+            found = []
+            for i in picks:
+                o = obs.weave[i]
+                z = np.zeros(loop.M.shape[0])
+                z[:4] = np.asarray(o.start_state) / p.sensor_scale
+                z[4:] = p.motor_gain * o.previous_command
+                q = free_response(loop, z, o.window_rows)
+                fit = fit_weave(np.arange(q.size) / setting.rate_hz, q, method=method)
+                if fit.accepted and abs(fit.omega - lam.imag) < 0.3 * abs(lam.imag):
+                    found.append(complex(fit.sigma - lam.real, fit.omega - lam.imag))
+            bias[idx] = np.mean(found) if found else 0j
+    return bias
+
+
+def predict(setting: Setting, model: Model, obs: Observations, bias: NDArray[np.complex128] | None = None) -> Prediction:
+    """Predict every observation under ``model`` (``bias`` from :func:`estimator_bias`, or none)."""
+    weave_cond, bode_cond = _conditions(obs)
+    sigma = np.empty(len(obs.weave))
+    omega = np.empty(len(obs.weave))
+    for ctl in {c for c, _ in weave_cond}:
+        speeds = sorted(v for c, v in weave_cond if c == ctl)
+        near = _continuous_weave(setting, model, ctl, speeds)
+        for v in speeds:
+            idx = weave_cond[(ctl, v)]
+            amp = float(np.mean([obs.weave[i].fork_rate_amplitude for i in idx]))
+            loop = sampled_loop(setting.nominal, setting.controllers[ctl], v, model.perturbation,
+                                extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
+                                rate_hz=setting.rate_hz)
+            lam = discrete_weave(loop, near[v])
+            sigma[idx] = lam.real
+            omega[idx] = lam.imag
+    if bias is not None:
+        sigma = sigma + bias.real
+        omega = omega + bias.imag
+    lean = np.empty(len(obs.bode))
+    fork = np.empty(len(obs.bode))
+    # one loop per controller and speed; Coulomb friction's equivalent damping differs per window
+    groups: dict[tuple[str, float, float], list[int]] = {}
+    for i, o in enumerate(obs.bode):
+        amp_key = round(o.fork_rate_amplitude, 6) if model.coulomb > 0 else 0.0
+        groups.setdefault((o.controller, o.speed, amp_key), []).append(i)
+    for (ctl, v, amp), idx in groups.items():
+        loop = sampled_loop(setting.nominal, setting.controllers[ctl], v, model.perturbation,
+                            extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
+                            rate_hz=setting.rate_hz)
+        freqs = np.array([obs.bode[i].frequency_hz for i in idx])
+        gain, _ = discrete_bode(loop, freqs)
+        lean[idx] = gain[0]
+        fork[idx] = gain[1]
+    speed_logged = model.perturbation.measured_speed(obs.speed_true)
+    return Prediction(sigma, omega, lean, fork, np.asarray(speed_logged, dtype=float))
+
+
+def error_measures(obs: Observations, pred: Prediction) -> dict[str, float]:
+    """The contract's ``fit`` block: mean absolute weave error (rad/s) and Bode error (dB) per controller."""
+    out: dict[str, Any] = {}
+    for ctl in ("sil", "mm"):
+        w = [i for i, o in enumerate(obs.weave) if o.controller == ctl]
+        b = [i for i, o in enumerate(obs.bode) if o.controller == ctl]
+        if w:
+            errs = np.concatenate([np.abs([obs.weave[i].sigma for i in w] - pred.sigma[w]),
+                                   np.abs([obs.weave[i].omega for i in w] - pred.omega[w])])
+            out[f"weave_{ctl}"] = float(np.mean(errs))
+        if b:
+            errs = np.concatenate([np.abs([obs.bode[i].lean_rate_db for i in b] - pred.lean_rate_db[b]),
+                                   np.abs([obs.bode[i].fork_angle_db for i in b] - pred.fork_angle_db[b])])
+            out[f"bode_{ctl}_db"] = float(np.mean(errs))
+    return out
