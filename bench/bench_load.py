@@ -164,6 +164,9 @@ def main() -> int:
     # 16 client threads share one GIL: hand it over within 0.5 ms instead of 5 ms, so a thread
     # whose response has arrived does not wait for the others (that wait would count as latency)
     sys.setswitchinterval(0.0005)
+    import gc
+
+    gc.disable()  # no collector pauses in the measuring process (it allocates little and cyclically nothing)
     with tempfile.TemporaryDirectory(prefix="refbike-bench-") as tmp:
         url = f"sqlite:///{Path(tmp) / 'bench.db'}"
         token, design_id = _prepare(url)

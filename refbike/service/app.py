@@ -45,6 +45,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # collector, whose full passes over it otherwise add tens of ms to random requests
         gc.collect()
         gc.freeze()
+        # a request allocates ~10^4 short-lived containers: collect the young generation every
+        # 20 000 allocations instead of every 700 (its cost grows with live objects, not with them)
+        gc.set_threshold(20_000, 20, 20)
         try:
             yield
         finally:
