@@ -34,11 +34,10 @@ def start_extra_processes(settings: Any, args: argparse.Namespace) -> list[subpr
 
 
 def run(args: argparse.Namespace) -> dict | None:
-    import uvicorn
-
     from refbike.service.db import make_engine, make_sessionmaker
     from refbike.service.demo import ensure_demo_admin, load_demo_data
     from refbike.service.migrate import upgrade
+    from refbike.service.server import serve
     from refbike.service.settings import Settings
 
     if args.data_dir:
@@ -61,8 +60,7 @@ def run(args: argparse.Namespace) -> dict | None:
               file=sys.stderr, flush=True)
     extras = start_extra_processes(settings, args) if args.demo else []
     try:
-        uvicorn.run("refbike.service.app:create_app_from_env", factory=True, host=args.host, port=args.port,
-                    workers=args.workers, log_level=settings.log_level)
+        serve(args.host, args.port, args.workers, settings.log_level)
     finally:
         for proc in extras:
             proc.terminate()
