@@ -150,7 +150,10 @@ def collect_observations(experiment: Experiment, analysis: ExperimentAnalysis | 
             seg = slice(window.start, window.stop)
             v_true.append(float(trial.speed_mps))
             v_logged.append(float(np.mean(rec["speed"][seg])))
-            amp = _amplitude(rec["fork_rate"][seg])
+            # steer-rate amplitude from the (smooth) fork angle times the oscillation frequency: the
+            # logged fork rate is a backward difference whose noise would inflate it
+            omega = float(entry["omega"]) if result.kind == "impulse" else 2 * np.pi * float(entry["frequency_hz"])
+            amp = _amplitude(rec["fork_angle"][seg]) * abs(omega) if np.isfinite(omega) else float("nan")
             if result.kind == "impulse":
                 if not entry.get("accepted", True):
                     rejected += 1

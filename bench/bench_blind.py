@@ -1,0 +1,39 @@
+"""Blind-suite rates: N seeds per concealed effect, the share named and sized within 15 %.
+
+Run: ``.venv/bin/python bench/bench_blind.py [N_SEEDS]`` (default 10; about 20 s per case).
+Prints one line per case and a table of pass rates per effect (target: at least 90 %).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from refbike.diagnosis.blind import BLIND_CASES, blind_case
+from refbike.dynamics.parameters import load_parameter_set
+
+PLANT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sbw-thesis-2024" / "plant.json"
+
+
+def main() -> None:
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 10
+    nominal = load_parameter_set(PLANT)
+    rates = {}
+    for name in BLIND_CASES:
+        passed = 0
+        for seed in range(100, 100 + n):
+            t0 = time.perf_counter()
+            r = blind_case(name, seed, nominal)
+            passed += r.passed
+            top = " + ".join(f"{e['effect']}{e['parameters']}" for e in r.top_effects)
+            print(f"{name:26s} seed {seed}: {'ok  ' if r.passed else 'FAIL'} truth {r.truth_parameters} -> {r.verdict}: "
+                  f"{top} (size error {r.magnitude_error:.1%}, {time.perf_counter() - t0:.0f} s)", flush=True)
+        rates[name] = passed / n
+    print("\nper effect: share passed (target >= 90 %)")
+    for name, rate in rates.items():
+        print(f"  {name:26s} {rate:6.0%}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,100 @@
+"""The blind suite: experiments with one concealed effect, diagnosed without being told.
+
+:func:`blind_case` draws an effect of :data:`BLIND_CASES` with a detectable magnitude (uniform in
+a range that excludes the neutral value, so an "effect" of k = 0.99 is not asked for), simulates
+an experiment with it (:func:`refbike.diagnosis.synthetic.generate_experiment`), diagnoses it and
+scores the result: whether the top-ranked model names the effect and how far its magnitude is.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from refbike.dynamics.parameters import ParameterSet
+from refbike.trials.manifest import load_experiment
+
+from .effects import Effect, make_effect
+from .report import diagnose
+from .synthetic import generate_experiment
+
+__all__ = ["BLIND_CASES", "BlindResult", "blind_case", "draw_effect"]
+
+#: per effect: parameter -> detectable range drawn from (contract units); parameter errors relative
+BLIND_CASES: Mapping[str, Mapping[str, tuple[float, float]]] = {
+    "none": {},
+    "steer_viscous_friction": {"c": (0.15, 0.5)},
+    "steer_coulomb_friction": {"tau": (0.1, 0.3)},
+    "motor_torque_gain": {"k": (0.75, 0.9)},
+    "fork_encoder_scale": {"s": (0.75, 0.9)},
+    "lean_rate_gyro_scale": {"s": (0.85, 0.93)},
+    "speed_sensor_calibration": {"slope": (1.04, 1.1), "offset": (-0.15, -0.05)},
+    "control_delay": {"tau": (0.008, 0.02)},
+    "parameter_error": {"IBzz": (1.3, 1.6), "IBxx": (1.3, 1.6), "IFyy": (0.7, 0.85)},
+}
+
+
+def draw_effect(name: str, rng: np.random.Generator, nominal: ParameterSet) -> list[Effect]:
+    """One effect of kind ``name`` with a detectable random magnitude ([] for ``"none"``)."""
+    ranges = BLIND_CASES[name]
+    if name == "none":
+        return []
+    if name == "parameter_error":
+        param = str(rng.choice(sorted(ranges)))
+        factor = float(rng.uniform(*ranges[param]))
+        return [make_effect(name, {param: nominal[param] * factor})]
+    return [make_effect(name, {k: float(rng.uniform(*r)) for k, r in ranges.items()})]
+
+
+@dataclass(frozen=True)
+class BlindResult:
+    """How one blind case went."""
+
+    truth: str
+    truth_parameters: dict[str, float]
+    verdict: str
+    top_effects: list[dict[str, Any]]
+    named: bool
+    magnitude_error: float
+
+    @property
+    def passed(self) -> bool:
+        if self.truth == "none":
+            return self.verdict == "no_significant_mismatch"
+        return self.named and self.magnitude_error <= 0.15 and self.verdict != "no_significant_mismatch"
+
+
+def _relative_error(truth: Mapping[str, float], found: Mapping[str, float], name: str) -> float:
+    """Largest relative error of the effect's size (distance from neutral) over its parameters."""
+    neutral = {"k": 1.0, "s": 1.0, "slope": 1.0}
+    errs = []
+    for key, value in truth.items():
+        if key not in found:
+            return float("inf")
+        if name == "speed_sensor_calibration":
+            # compare the speed error the calibration causes over the trials' range (1.5-5 m/s)
+            v = np.linspace(1.5, 5.0, 8)
+            t = truth["slope"] * v + truth["offset"] - v
+            f = found["slope"] * v + found["offset"] - v
+            return float(np.max(np.abs(f - t)) / np.max(np.abs(t)))
+        base = neutral.get(key, 0.0) if name != "parameter_error" else 0.0
+        errs.append(abs(found[key] - value) / abs(value - base))
+    return float(max(errs)) if errs else 0.0
+
+
+def blind_case(name: str, seed: int, nominal: ParameterSet, folder: str | Path | None = None) -> BlindResult:
+    """Simulate, diagnose and score one blind case."""
+    rng = np.random.default_rng(seed)
+    effects = draw_effect(name, rng, nominal)
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = generate_experiment(folder or tmp, nominal, effects, seed=seed)
+        report = diagnose(load_experiment(gen.manifest))
+    top = report["ranking"][0]["effects"] if report["ranking"] else []
+    truth_params = effects[0].parameters if effects else {}
+    match = next((e for e in top if e["effect"] == name and (name != "parameter_error" or set(e["parameters"]) == set(truth_params))), None)
+    error = _relative_error(truth_params, match["parameters"], name) if match else float("inf")
+    return BlindResult(name, truth_params, report["verdict"], top, match is not None, error if effects else 0.0)
