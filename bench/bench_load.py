@@ -5,7 +5,8 @@ loopback port against a fresh SQLite file, stores the thesis bicycle and its ref
 lets N client threads call ``GET /api/designs/{id}/eigenvalues`` (101 speeds) in a closed loop, each
 request on a fresh connection (so a waiting request goes to whichever worker is free), for a
 bounded time and request count. Each level runs ``--repeats`` interleaved trials and keeps the one
-with the best throughput (other processes on the machine can only slow a trial down).
+least disturbed by other processes (the CPU share they took during the trial is measured from
+/proc and reported).
 
 Pass criteria (issue 3): at 16 clients the throughput is at least 1.8x that of one client, the p99
 latency at most 10x the one-client median, and no request fails in any trial. Prints one JSON
@@ -105,7 +106,32 @@ def _get(port: int, request: bytes) -> tuple[int, bytes]:
     return status, b"".join(parts)
 
 
-def _run(port: int, path: str, token: str, clients: int, seconds: float, max_requests: int) -> dict:
+def _busy_ticks() -> int:
+    """CPU ticks spent (not idle) by the whole machine since boot (Linux /proc/stat)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return sum(fields) - fields[3] - (fields[4] if len(fields) > 4 else 0)
+
+
+def _tree_ticks(root: int) -> int:
+    """CPU ticks (user + system) of a process and its descendants, plus this process."""
+    total, todo, seen = 0, [root, os.getpid()], set()
+    while todo:
+        pid = todo.pop()
+        if pid in seen:
+            continue
+        seen.add(pid)
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            parts = stat[stat.rindex(")") + 2:].split()
+            total += int(parts[11]) + int(parts[12])
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                todo.extend(int(c) for c in (task / "children").read_text().split())
+        except (OSError, ValueError):
+            continue
+    return total
+
+
+def _run(port: int, path: str, token: str, clients: int, seconds: float, max_requests: int, server_pid: int = 0) -> dict:
     request = (f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nAuthorization: Bearer {token}\r\n"
                "\r\n").encode()
     latencies: list[list[float]] = [[] for _ in range(clients)]
@@ -135,12 +161,16 @@ def _run(port: int, path: str, token: str, clients: int, seconds: float, max_req
     threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
     for t in threads:
         t.start()
+    busy0, own0 = _busy_ticks(), _tree_ticks(server_pid) if server_pid else 0
     stop_at[0] = time.perf_counter() + seconds
     t_start = time.perf_counter()
     start_gate.wait()
     for t in threads:
         t.join()
     elapsed = time.perf_counter() - t_start
+    busy1, own1 = _busy_ticks(), _tree_ticks(server_pid) if server_pid else 0
+    hz = os.sysconf("SC_CLK_TCK")
+    foreign = max(0.0, ((busy1 - busy0) - (own1 - own0)) / (hz * elapsed * (os.cpu_count() or 1)))
     flat = sorted(x for lst in latencies for x in lst)
     n = len(flat)
     return {"clients": clients, "requests": n, "errors": sum(errors), "seconds": elapsed,
@@ -148,14 +178,15 @@ def _run(port: int, path: str, token: str, clients: int, seconds: float, max_req
             "median_ms": 1000 * statistics.median(flat) if flat else None,
             "p90_ms": 1000 * flat[min(n - 1, int(0.90 * n))] if flat else None,
             "p99_ms": 1000 * flat[min(n - 1, int(0.99 * n))] if flat else None,
-            "max_ms": 1000 * flat[-1] if flat else None}
+            "max_ms": 1000 * flat[-1] if flat else None,
+            "other_processes_cpu_share": foreign}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="duration of each trial (default 3 s)")
     parser.add_argument("--repeats", type=int, default=3,
-                        help="trials per level; the best-throughput trial is kept, since other load on the machine only slows it")
+                        help="trials per level; the one with the least CPU taken by other processes is kept")
     parser.add_argument("--max-requests", type=int, default=20000, help="request cap per level")
     parser.add_argument("--speeds", default="0:10:101", help="speed grid of the request (START:STOP:N)")
     parser.add_argument("--workers", type=int, default=2)
@@ -184,8 +215,9 @@ def main() -> int:
             trials = {n: [] for n in (1, 4, 16)}
             for _ in range(max(1, args.repeats)):  # interleaved, so a burst of outside load hits every level alike
                 for n in trials:
-                    trials[n].append(_run(port, path, token, n, args.seconds, args.max_requests))
-            levels = [max(runs, key=lambda r: r["throughput_rps"]) for runs in trials.values()]
+                    trials[n].append(_run(port, path, token, n, args.seconds, args.max_requests, server.pid))
+            # keep the trial least disturbed by other processes (their CPU share is measured)
+            levels = [min(runs, key=lambda r: r["other_processes_cpu_share"]) for runs in trials.values()]
             for level, runs in zip(levels, trials.values()):
                 level["trials_rps"] = [round(r["throughput_rps"], 1) for r in runs]
                 level["errors_all_trials"] = sum(r["errors"] for r in runs)
@@ -199,7 +231,10 @@ def main() -> int:
               "zero errors": all(lv["errors_all_trials"] == 0 for lv in levels)}
     report = {"endpoint": "GET /api/designs/{id}/eigenvalues", "speeds": args.speeds, "workers": args.workers,
               "cpus": os.cpu_count(), "levels": levels, "throughput_ratio_16_over_1": ratio,
-              "p99_16_over_median_1": p99_over_median, "checks": checks, "passed": all(checks.values())}
+              "p99_16_over_median_1": p99_over_median, "checks": checks, "passed": all(checks.values()),
+              "max_other_processes_cpu_share": max(lv["other_processes_cpu_share"] for lv in levels)}
+    if report["max_other_processes_cpu_share"] > 0.1:
+        report["warning"] = "other processes took over 10 % of the CPU during a kept trial: the figures understate the service"
     print(json.dumps(report, indent=1))
     return 0 if report["passed"] else 1
 
