@@ -12,7 +12,7 @@ Pass criteria (issue 3): at 16 clients the throughput is at least 1.8x that of o
 latency at most 10x the one-client median, and no request fails in any trial. Prints one JSON
 document; exits 1 when a criterion fails.
 
-    .venv/bin/python bench/bench_load.py [--seconds 3] [--repeats 3] [--max-requests 20000] [--speeds 0:10:101]
+    .venv/bin/python bench/bench_load.py [--seconds 3] [--repeats 4] [--max-requests 20000] [--speeds 0:10:101]
 """
 
 from __future__ import annotations
@@ -185,7 +185,7 @@ def _run(port: int, path: str, token: str, clients: int, seconds: float, max_req
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="duration of each trial (default 3 s)")
-    parser.add_argument("--repeats", type=int, default=3,
+    parser.add_argument("--repeats", type=int, default=4,
                         help="trials per level; the one with the least CPU taken by other processes is kept")
     parser.add_argument("--max-requests", type=int, default=20000, help="request cap per level")
     parser.add_argument("--speeds", default="0:10:101", help="speed grid of the request (START:STOP:N)")
