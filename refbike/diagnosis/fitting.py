@@ -154,7 +154,7 @@ def robust_chi2(r: NDArray[np.float64]) -> float:
     return float(2 * LOSS_SCALE**2 * np.sum(np.sqrt(1 + z) - 1))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # identity: results hold arrays
 class FitResult:
     """A fitted hypothesis.
 

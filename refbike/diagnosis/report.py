@@ -35,6 +35,8 @@ SIGNIFICANT_BIC = 10.0
 AMBIGUOUS_BIC = 6.0
 N_BEST_SINGLES = 6
 N_PARAMETER_FITS = 6
+#: the largest model the search builds
+MAX_COMPONENTS = 5
 
 Progress = Callable[[float, str], None]
 
@@ -64,21 +66,24 @@ def _speed_evidence(obs: Observations) -> bool:
 
 
 def _screen_parameters(setting: Setting, obs: Observations, comps: list[Component], use_speed: bool,
-                       bias: np.ndarray) -> list[Component]:
-    """Keep the parameter errors whose linearised best step lowers chi-square the most."""
-    r0 = residuals(obs, predict(setting, Model(), obs, bias), use_speed)
+                       bias: np.ndarray, base: FitResult | None = None, keep: int = N_PARAMETER_FITS) -> list[Component]:
+    """Keep the parameter errors whose linearised best step (from ``base``) lowers chi-square the most."""
+    base_hyp = base.hypothesis if base is not None else Hypothesis(())
+    base_x = list(base.x) if base is not None else []
+    r0 = residuals(obs, predict(setting, base_hyp.model(base_x), obs, bias), use_speed)
     scored = []
     for comp in comps:
         x0 = np.array(comp.start)
         h = 1e-3 * (comp.upper[0] - comp.lower[0])
-        r1 = residuals(obs, predict(setting, Hypothesis((comp,)).model(x0 + h), obs, bias), use_speed)
+        trial = Hypothesis(base_hyp.components + (comp,))
+        r1 = residuals(obs, predict(setting, trial.model(base_x + [x0[0] + h]), obs, bias), use_speed)
         j = (r1 - r0) / h
         step = -float(j @ r0) / max(float(j @ j), 1e-300)
         step = float(np.clip(x0[0] + step, comp.lower[0], comp.upper[0]) - x0[0])
         gain = float(r0 @ r0 - np.sum((r0 + j * step) ** 2))
         scored.append((gain, comp))
     scored.sort(key=lambda s: -s[0])
-    return [c for _, c in scored[:N_PARAMETER_FITS]]
+    return [c for _, c in scored[:keep]]
 
 
 def _fit_l4l(setting: Setting, obs: Observations, hyp: Hypothesis, bias: np.ndarray, use_speed: bool,
@@ -241,23 +246,29 @@ def diagnose(experiment: Experiment, analysis: ExperimentAnalysis | None = None,
     fits = [f for f in fits if f.feasible]
     fits.sort(key=lambda f: f.bic)
     best = fits[0]
-    while len(best.hypothesis.components) < 4:
+    all_params = [c for c in comps if c.effect == "parameter_error"]
+    while len(best.hypothesis.components) < MAX_COMPONENTS:
+        # grow: every other effect, and the parameter errors that look best given the current model
         labels = {c.label for c in best.hypothesis.components}
         effects = {c.effect for c in best.hypothesis.components if c.effect != "parameter_error"}
+        bias = best.extra["bias"]
+        extra = [c for c in others if c.label not in labels and c.effect not in effects]
+        extra += _screen_parameters(setting, obs, [c for c in all_params if c.label not in labels], use_speed, bias,
+                                    base=best, keep=4)
         trial = []
-        for s in top:
-            c = s.hypothesis.components[0]
-            if c.label in labels or c.effect in effects:
-                continue
+        for c in extra:
             step(0.8, f"trying {best.hypothesis.label} + {c.label}")
-            trial.append(_fit_l4l(setting, obs, Hypothesis(best.hypothesis.components + (c,)), best.extra["bias"],
-                                  use_speed, start=np.concatenate([best.x, s.x])))
+            trial.append(fit_hypothesis(setting, obs, Hypothesis(best.hypothesis.components + (c,)), bias=bias,
+                                        use_speed=use_speed, start=np.concatenate([best.x, c.start]), max_nfev=12))
         trial = [t for t in trial if t.feasible]
         if not trial:
             break
         cand = min(trial, key=lambda f: f.bic)
-        fits.append(cand)
         if cand.bic > best.bic - SIGNIFICANT_BIC:
+            break
+        cand = _fit_l4l(setting, obs, cand.hypothesis, bias, use_speed, start=cand.x)
+        fits.append(cand)
+        if cand.bic > best.bic - SIGNIFICANT_BIC or not cand.feasible:
             break
         best = cand
     fits.sort(key=lambda f: f.bic)
