@@ -87,6 +87,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     for router in ROUTERS:
         app.include_router(router, prefix=API_PREFIX, responses=PROBLEM_RESPONSES)
+    from refbike.service.pages import mount_frontend  # the browser UI (frontend/) at /
+    mount_frontend(app)
 
     # make the problem schema part of the document even where no route references it directly
     original = app.openapi
