@@ -4,3 +4,5 @@ from refbike.service.routers import auth, bicycles, designs, devices, gain_table
 
 ROUTERS = [auth.router, users.router, bicycles.router, designs.router, gain_tables.router, devices.router,
            trials.router, jobs.router]
+from refbike.service.routers import plots  # noqa: E402  (the numbers behind the browser UI's plots)
+ROUTERS.append(plots.router)
