@@ -69,3 +69,163 @@ def test_login_edit_parameter_history_and_diff(page, server):
     page.get_by_role("alert").filter(has_text="mB").wait_for()
     assert "invalid" in page.locator("#param-mB").get_attribute("class")
     assert _api(page, f"/api/bicycles/{bike}")["head_version"] == after["version"]
+
+
+def _trace(pg, div, **meta):
+    """The first trace of plot ``div`` whose ``meta`` has these items, as {x, y}."""
+    return pg.evaluate(
+        """([div, meta]) => { const t = document.getElementById(div).data.find((t) => t.meta &&
+             Object.entries(meta).every(([k, v]) => t.meta[k] === v)); return t ? { x: Array.from(t.x), y: Array.from(t.y) } : null; }""",
+        [div, meta])
+
+
+def test_designer_plots_change_with_the_values(page, server):
+    login(page, server)
+    page.goto(f"/#/designer?bicycle={server.ids['thesis']}")
+    page.wait_for_function("() => document.getElementById('designer-eig')?.data?.length > 0")
+    shot(page, "04-designer")
+    # the thesis Table 3-1 reference, solved at 5 m/s, is the default
+    preview = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": _csrf(page)}, data={
+        "bicycle_id": server.ids["thesis"], "changes": {"c": 0.0763}, "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"],
+        "solve_at": 5, "speeds": "0.5:8:76"}).json()
+    ref_im = _trace(page, "designer-eig", system="reference", part="imag", track=0)
+    assert ref_im["x"] == pytest.approx(preview["speeds"])
+    assert ref_im["y"] == pytest.approx([r[0] for r in preview["eigen"]["reference"]["imag"]], abs=1e-9)
+    matched = _trace(page, "designer-eig", system="on", part="real", track=0)
+    assert matched is not None
+    assert page.locator("#violations li").count() >= 1  # Table 3-1 reference breaks the planar-wheel relation
+    before = ref_im["y"]
+
+    # change the trail: the plotted reference eigenvalues must move
+    page.locator("#val-c").fill("0.07")
+    page.wait_for_function(
+        """(before) => { const t = document.getElementById('designer-eig').data.find((t) => t.meta && t.meta.system === 'reference'
+             && t.meta.part === 'imag' && t.meta.track === 0); return t && t.y.some((y, i) => Math.abs(y - before[i]) > 1e-6); }""",
+        arg=before)
+    solved = page.evaluate("() => JSON.parse(document.getElementById('page').dataset.solved)")
+    assert solved["changes"]["c"] == pytest.approx(0.07)
+    check = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": _csrf(page)}, data={**solved, "speeds": "0.5:8:76"}).json()
+    after = _trace(page, "designer-eig", system="reference", part="imag", track=0)
+    assert after["y"] == pytest.approx([r[0] for r in check["eigen"]["reference"]["imag"]], abs=1e-9)
+    # at the solve speed the matched loop equals the reference (no SIL): the residual plot is there too
+    resid = _trace(page, "designer-residual", condition="M11")
+    assert resid and len(resid["x"]) == 76
+
+    # an all-speeds solve with the thesis set is impossible, and the page says why and what would work
+    page.locator("#solve-mode").select_option("all_speeds")
+    page.get_by_role("alert").filter(has_text="K0_12").wait_for()
+    assert page.locator("#design-suggestions tbody tr").count() >= 1
+    shot(page, "05-designer-infeasible")
+    page.locator("#design-suggestions tbody tr").first.get_by_role("button").click()
+    page.locator("#design-status .badge", has_text="solved").wait_for()
+    shot(page, "06-designer-suggested")
+
+
+def _csrf(pg):
+    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
+
+
+def test_upload_recording_trial_view_and_review(page, server, tmp_path):
+    login(page, server)
+    page.goto("/#/trials")
+    page.wait_for_selector('#page[data-ready="trials"]')
+    # a broken file is refused with the line at fault
+    bad = tmp_path / "eigen_normal_sil6.5n2_14.4kph.log"
+    lines = (THESIS_DATA / "impulse" / "eigen_normal_sil6.5n2_14.4kph.log").read_text().splitlines()[:50]
+    lines[7] = lines[7].replace(",", ",x", 1)
+    bad.write_text("\n".join(lines) + "\n")
+    page.set_input_files("#trial-file", str(bad))
+    page.get_by_role("button", name="Upload").click()
+    err = page.get_by_role("alert").filter(has_text="line 8")
+    err.wait_for()
+
+    log = THESIS_DATA / "impulse" / "eigen_normal_sil6.5n2_14.4kph.log"
+    page.set_input_files("#trial-file", str(log))
+    page.get_by_role("button", name="Upload").click()
+    page.locator("#upload-messages .ok", has_text=log.name).wait_for()
+    assert page.locator("#upload-progress").evaluate("p => p.value") == 100
+    link = page.locator("#trial-list a", has_text=log.name)
+    shot(page, "07-trials")
+    trial_id = int(link.get_attribute("href").split("=")[1])
+
+    link.click()
+    page.wait_for_selector('#page[data-ready="trial"]')
+    series = page.request.get(f"/api/plots/trials/{trial_id}/series").json()
+    fitted = page.evaluate("() => document.getElementById('trial-series').data.filter((t) => t.meta && t.meta.fitted).length")
+    assert fitted == len(series["fitted"]) > 0
+    shapes = page.evaluate("() => document.getElementById('trial-series').layout.shapes.map((s) => [s.x0, s.x1])")
+    assert [x for s in shapes for x in s] == pytest.approx([w[k] / 100 for w in series["windows"] for k in ("start", "stop")])
+    shot(page, "08-trial")
+
+    # drag the first window 0.2 s to the right: it is refitted as a manual window
+    first = series["windows"][0]
+    box = page.locator("#trial-series .main-svg").first.bounding_box()
+    x_of = page.evaluate("""(t) => { const d = document.getElementById('trial-series'); const xa = d._fullLayout.xaxis;
+                             return xa._offset + xa.l2p(t); }""", (first["start"] + first["stop"]) / 200)
+    y_mid = box["y"] + 120
+    page.mouse.move(box["x"] + x_of, y_mid)
+    page.mouse.down()
+    page.mouse.move(box["x"] + x_of + 30, y_mid, steps=5)
+    page.mouse.up()
+    page.wait_for_function("""(start) => { const w = JSON.parse(document.getElementById('page').dataset.windows || '[]');
+                               return w.length && w[0][0] > start; }""", arg=first["start"])
+    moved = page.evaluate("() => JSON.parse(document.getElementById('page').dataset.windows)")[0]
+    assert moved[1] - moved[0] == first["stop"] - first["start"]
+    page.locator("#trial-windows td", has_text="manual").first.wait_for()
+    shot(page, "09-trial-window-dragged")
+
+    # keyboard route to the same: type rows, refit
+    page.locator("#win-0-start").fill(str(first["start"]))
+    page.locator("#win-0-stop").fill(str(first["stop"]))
+    page.locator("#apply-windows").click()
+    page.wait_for_function("(s) => JSON.parse(document.getElementById('page').dataset.windows)[0][0] === s", arg=first["start"])
+
+    page.locator("#open-review").click()
+    page.wait_for_selector('#page[data-ready="review"]')
+    fits = [e for e in series["analysis"]["weave"]]
+    star = page.evaluate("""() => document.getElementById('review-eig').data.filter((t) => t.meta && t.meta.part === 'omega')
+                             .map((t) => Array.from(t.y))[0]""")
+    assert star == pytest.approx([e["omega"] for e in fits])
+    off = page.evaluate("""() => { const t = document.getElementById('review-eig').data.find((t) => t.meta && t.meta.measured === 'off' && t.meta.part === 'imag');
+                            return { ids: t.meta.trial_ids, y: Array.from(t.y) }; }""")
+    assert trial_id in off["ids"]
+    theory = page.request.get(f"/api/plots/designs/{server.ids['design']}/theory?speeds=1:6:51&bode_speed=4").json()
+    off_w = _trace(page, "review-eig", theory="off", part="imag")
+    assert off_w["y"] == pytest.approx([p[1] for p in theory["eigen"]["off"]["weave"]])
+    # thesis theory: plant + SIL weave at 2 m/s is -2.770 + 7.216i
+    assert off_w["y"][off_w["x"].index(2.0)] == pytest.approx(7.216, abs=2e-3)
+    # and the measured weave frequency at 4 m/s is below theory (the mismatch to explain)
+    assert max(e["omega"] for e in fits) < off_w["y"][off_w["x"].index(4.0)]
+    lean_on = _trace(page, "review-bode-lean", theory="on", output="lean_rate_db")
+    assert lean_on["y"] == pytest.approx(theory["bode"]["on"]["lean_rate_db"])
+    page.locator("#review-eig").hover()
+    shot(page, "10-review")
+
+
+def test_gain_tables_devices_and_diagnosis_pages(page, server):
+    login(page, server)
+    page.goto("/#/gains")
+    page.wait_for_selector('#page[data-ready="gains"]')
+    page.locator("#gains-design").select_option(str(server.ids["design"]))
+    page.get_by_role("button", name="Compute and store").click()
+    page.wait_for_function("() => document.getElementById('gains-plot')?.data?.length === 6")
+    table = page.request.get("/api/gain-tables").json()[-1]
+    f1 = _trace(page, "gains-plot", gain="f1 (φ)")
+    assert f1["x"] == pytest.approx(table["speeds"]) and f1["y"] == pytest.approx([r[0] for r in table["F_total"]])
+    # a device nobody answers on: the push is confirmed, runs with progress, and fails with its reason
+    page.get_by_label("Device name").fill("bench loop")
+    page.get_by_label("Serial URL").fill("loop://")
+    page.get_by_role("button", name="Register device").click()
+    page.wait_for_selector('#push-device option')
+    page.get_by_role("button", name="Push to bike…").click()
+    page.locator("dialog").get_by_text("bench loop").wait_for()
+    shot(page, "11-gains-push-confirm")
+    page.locator("#confirm-ok").click()
+    page.locator("#push-status", has_text="failed").wait_for(timeout=60_000)
+    assert page.locator("#push-progress").evaluate("p => p.value") == 100
+    page.locator("#push-history .badge", has_text="failed").wait_for()
+    shot(page, "12-gains")
+
+    page.goto("/#/diagnosis")
+    page.wait_for_selector('#page[data-ready="diagnosis"]')
+    shot(page, "13-diagnosis")

@@ -1,0 +1,67 @@
+// Diagnosis: where the mismatch is, the ranked explanations in words, and before/after plots.
+import { api, waitForJob } from "../api.js";
+import { h, field, table, errorBox, plot, plotDiv, fmt } from "../ui.js";
+
+export const title = "Diagnosis";
+
+export async function render(root, query, { go }) {
+  const [designs, trials, runs] = await Promise.all([api("/designs"), api("/trials"), api("/diagnosis-runs")]);
+  const dSel = h("select", { id: "diag-design" }, designs.map((d) => h("option", { value: d.id }, `${d.id}: ${d.name}`)));
+  const boxes = trials.map((t) => h("input", { type: "checkbox", value: t.id, id: `diag-trial-${t.id}`, checked: true }));
+  const bar = h("progress", { id: "diag-progress", max: "100", value: "0", "aria-label": "diagnosis progress" });
+  const stat = h("span", { id: "diag-status", "aria-live": "polite" });
+  const form = h("form", { class: "panel", "aria-labelledby": "diag-title" }, h("h2", { id: "diag-title" }, "Run a diagnosis"),
+    h("div", { class: "row" }, field("Design the trials were run with", dSel)),
+    h("fieldset", {}, h("legend", {}, `Trials (${trials.length})`), h("div", { class: "params-pick" }, trials.map((t, i) => h("div", {}, boxes[i], h("label", { for: boxes[i].id }, t.filename))))),
+    h("div", { class: "row" }, h("button", { type: "submit", id: "diag-run", disabled: !trials.length }, "Diagnose"), bar, stat));
+  const runList = h("div", { class: "panel" }, h("h2", {}, "Runs"), runs.length ? table([
+    { label: "Run", render: (r) => h("a", { href: `#/diagnosis?run=${r.id}` }, String(r.id)) }, { label: "Trials", render: (r) => r.trial_ids.length, num: true },
+    { label: "Status", render: (r) => r.job?.status || "?" }, { label: "When", render: (r) => new Date(r.created_at).toLocaleString() }], runs) : h("p", { class: "muted" }, "No runs yet."));
+  const report = h("div", { id: "diag-report" });
+  root.append(h("h1", {}, "Diagnosis"), h("div", { class: "grid2" }, h("div", {}, form, runList), report));
+
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    const ids = boxes.filter((b) => b.checked).map((b) => Number(b.value));
+    try {
+      const run = await api("/diagnosis-runs", { method: "POST", body: { trial_ids: ids, design_id: Number(dSel.value) } });
+      await waitForJob(run.job.id, (j) => { bar.value = Math.round(100 * j.progress); stat.textContent = `${j.status}: ${j.message || ""}`; }, { interval: 1000 });
+      go("diagnosis", { run: run.id });
+    } catch (err) { stat.replaceChildren(errorBox(err)); }
+  });
+
+  const runId = Number(query.run) || runs.find((r) => r.job?.status === "succeeded")?.id;
+  if (runId) await drawReport(report, await api(`/diagnosis-runs/${runId}`));
+  else report.append(h("div", { class: "panel" }, h("p", { class: "muted" }, "Run a diagnosis to see where theory and trials disagree and what explains it.")));
+  root.dataset.ready = "diagnosis";
+}
+
+const OBS = { weave_real: "weave damping σ", weave_imag: "weave frequency ω", lean_rate_gain: "lean-rate gain", fork_angle_gain: "fork-angle gain", gain_ratio: "lean-rate / fork-angle gain ratio" };
+const describe = (m) => `${OBS[m.observable] || m.observable.replace(/_/g, " ")} with matching ${m.controller === "mm" ? "on" : m.controller === "sil" ? "off" : m.controller}` +
+  `${m.where ? ` over ${typeof m.where === "string" ? m.where : JSON.stringify(m.where)}` : ""}: measured ${m.size > 0 ? "above" : "below"} theory by ${fmt(Math.abs(m.size))} (z = ${fmt(m.z, 3)})`;
+
+async function drawReport(box, run) {
+  const job = run.job;
+  box.append(h("div", { class: "panel" }, h("h2", {}, `Run ${run.id}`), h("p", {}, `${run.trial_ids.length} trials · job ${job?.status}`, job?.error ? h("span", { class: "bad" }, ` · ${job.error.message || JSON.stringify(job.error)}`) : "")));
+  const r = job?.result;
+  if (!r) return;
+  const verdict = { explained: ["ok", "explained"], ambiguous: ["warn", "ambiguous"], no_significant_mismatch: ["", "no significant mismatch"] }[r.verdict] || ["", r.verdict];
+  box.append(h("div", { class: "panel" }, h("h2", {}, "Where the mismatch is ", h("span", { class: `badge ${verdict[0]}` }, verdict[1])),
+    r.mismatch?.length ? h("ul", { id: "diag-mismatch" }, r.mismatch.map((m) => h("li", {}, describe(m)))) : h("p", {}, "No observable differs significantly from theory.")));
+  box.append(h("div", { class: "panel" }, h("h2", {}, "Ranked explanations"), h("ol", { id: "diag-ranking" }, (r.ranking || []).map((e) => h("li", {},
+    h("strong", {}, e.label), ` — Δ BIC ${fmt(e.delta_bic, 3)}, error ${fmt(e.error_before, 3)} → ${fmt(e.error_after, 3)}`, h("br"), h("span", {}, e.explanation)))),
+    r.separating_measurement ? h("p", { class: "warn" }, `To tell the leaders apart: ${r.separating_measurement}`) : null));
+  const ba = plotDiv("diag-before-after", "Error per observable before (nominal model) and after (best explanation)");
+  box.append(h("div", { class: "panel" }, h("h2", {}, "Before / after"), ba));
+  const keys = Object.keys(r.fit?.nominal || {});
+  await plot(ba, [
+    { type: "bar", name: "before (nominal model)", x: keys, y: keys.map((k) => r.fit.nominal[k]), marker: { color: "#d97706" }, meta: { fit: "nominal" } },
+    { type: "bar", name: `after (${r.ranking?.[0]?.label || "best"})`, x: keys, y: keys.map((k) => r.fit.best[k]), marker: { color: "#17733a" }, meta: { fit: "best" } },
+  ], { barmode: "group", yaxis: { title: { text: "normalised error" } }, height: 380 });
+  const rk = r.ranking || [];
+  const rp = plotDiv("diag-ranking-plot", "Mean error before and after each ranked explanation");
+  box.append(h("div", { class: "panel" }, rp));
+  await plot(rp, [{ type: "bar", orientation: "h", name: "after", y: rk.map((e) => e.label), x: rk.map((e) => e.error_after), marker: { color: "#17733a" } },
+    { type: "scatter", mode: "markers", name: "before", y: rk.map((e) => e.label), x: rk.map((e) => e.error_before), marker: { color: "#d97706", size: 10, symbol: "line-ns-open" } }],
+  { height: 80 + 30 * rk.length, yaxis: { autorange: "reversed", automargin: true }, xaxis: { title: { text: "mean normalised error" } } });
+}

@@ -1,0 +1,95 @@
+// Gain tables: compute from a design, gains against speed, downloads, and the push to a bike (confirm, progress, status).
+import { api, waitForJob } from "../api.js";
+import { h, field, table, errorBox, toast, plot, plotDiv, fmt, confirmDialog } from "../ui.js";
+
+export const title = "Gain tables";
+const NAMES = ["f1 (φ)", "f2 (δ)", "f3 (φ̇)", "f4 (δ̇)", "g1 (T_φ)", "g2 (T_δ)"];
+
+export async function render(root, query, { go }) {
+  const [tables, designs, devices] = await Promise.all([api("/gain-tables"), api("/designs"), api("/devices")]);
+  const selId = Number(query.table) || tables.at(-1)?.id;
+  const chosen = selId ? await api(`/gain-tables/${selId}`) : null;
+
+  // --- compute from a design
+  const dSel = h("select", { id: "gains-design" }, designs.map((d) => h("option", { value: d.id }, `${d.id}: ${d.name}`)));
+  const vmin = h("input", { type: "number", id: "gains-vmin", value: "1", step: "0.5" });
+  const vmax = h("input", { type: "number", id: "gains-vmax", value: "8", step: "0.5" });
+  const tname = h("input", { id: "gains-name", placeholder: "table name", size: 24 });
+  const cmsg = h("div", { "aria-live": "polite" });
+  const compute = h("form", { class: "panel", "aria-labelledby": "compute-title" }, h("h2", { id: "compute-title" }, "New table from a design"),
+    h("div", { class: "row" }, field("Design", dSel), field("from (m/s)", vmin), field("to (m/s)", vmax), field("Name", tname),
+      h("button", { type: "submit", id: "gains-compute" }, "Compute and store")), cmsg);
+  compute.addEventListener("submit", async (e) => {
+    e.preventDefault(); cmsg.replaceChildren(h("span", { class: "muted" }, "computing…"));
+    try {
+      const g = await api(`/plots/designs/${dSel.value}/gains?v_min=${vmin.value}&v_max=${vmax.value}`);
+      const t = await api("/gain-tables", { method: "POST", body: { name: tname.value || `design ${dSel.value} v${g.design_version}`, speeds: g.speeds, F_total: g.F_total, G: g.G,
+        design_id: Number(dSel.value), design_version: g.design_version, notes: `weave interpolation error bound ${fmt(g.weave_error_bound)}` } });
+      toast(`stored gain table ${t.id}`); go("gains", { table: t.id });
+    } catch (err) { cmsg.replaceChildren(errorBox(err)); }
+  });
+
+  const list = h("div", { class: "panel" }, h("h2", {}, "Stored tables"), tables.length ? table([
+    { label: "Id", key: "id", num: true }, { label: "Name", render: (t) => h("a", { href: `#/gains?table=${t.id}` }, t.name) },
+    { label: "Rows", num: true, render: (t) => t.speeds.length }, { label: "sha256", render: (t) => h("code", {}, t.content_hash.slice(0, 12)) },
+    { label: "Design", render: (t) => (t.design_revision ? `${t.design_revision.design_id} v${t.design_revision.version}` : "–") },
+  ], tables, { rowAttrs: (t) => ({ class: t.id === selId ? "highlight" : "" }) }) : h("p", { class: "muted" }, "No gain tables yet."));
+
+  root.append(h("h1", {}, "Gain tables"), h("div", { class: "grid2" }, h("div", {}, compute, list), h("div", { id: "gains-detail" })));
+  const detail = root.querySelector("#gains-detail");
+  if (!chosen) { root.dataset.ready = "gains"; return; }
+
+  const gp = plotDiv("gains-plot", "Gains against speed");
+  const dls = h("p", {}, "Download: ", ...["csv", "json", "h"].flatMap((f) => [h("a", { href: `/api/gain-tables/${chosen.id}/download/${f}`, download: "" }, f === "h" ? "C header" : f.toUpperCase()), " "]));
+  detail.append(h("div", { class: "panel" }, h("h2", {}, `Table ${chosen.id}: ${chosen.name}`), h("p", { class: "muted" }, chosen.notes || ""), dls, gp));
+  const cols = chosen.speeds.map((_, i) => [...chosen.F_total[i], ...chosen.G[i]]);
+  await plot(gp, NAMES.map((n, j) => ({ x: chosen.speeds, y: cols.map((r) => r[j]), name: n, mode: "lines+markers", yaxis: j < 4 ? "y" : "y2", meta: { gain: n },
+    hovertemplate: `${n}<br>v %{x:.2f} m/s<br>%{y:.4g}<extra></extra>` })), {
+    grid: { rows: 2, columns: 1 }, height: 520, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" },
+    yaxis: { title: { text: "F_total (N m/rad, N m s/rad)" }, domain: [0.42, 1] }, yaxis2: { title: { text: "G (–)" }, domain: [0, 0.33] } });
+
+  // --- devices and pushes
+  const devSel = h("select", { id: "push-device" }, devices.filter((d) => !d.retired).map((d) => h("option", { value: d.id }, `${d.name} (${d.serial_url})`)));
+  const bar = h("progress", { id: "push-progress", max: "100", value: "0", "aria-label": "push progress" });
+  const pstat = h("span", { id: "push-status", "aria-live": "polite" });
+  const pushBtn = h("button", { type: "button", id: "push-button", disabled: !devices.length }, "Push to bike…");
+  const history = h("div", { id: "push-history" });
+  const dname = h("input", { id: "device-name", placeholder: "name" });
+  const durl = h("input", { id: "device-url", placeholder: "socket://127.0.0.1:5760", size: 26 });
+  const dmsg = h("div", {});
+  const addDev = h("form", { class: "row" }, field("Device name", dname), field("Serial URL", durl), h("button", { type: "submit", class: "secondary" }, "Register device"), dmsg);
+  addDev.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    try { await api("/devices", { method: "POST", body: { name: dname.value, serial_url: durl.value } }); go("gains", { table: chosen.id, t: Date.now() }); }
+    catch (err) { dmsg.replaceChildren(errorBox(err)); }
+  });
+  detail.append(h("div", { class: "panel" }, h("h2", {}, "Push to a bike"),
+    h("div", { class: "row" }, field("Device", devSel), pushBtn, bar, pstat), history, h("h3", {}, "Register a device"), addDev));
+
+  async function drawHistory() {
+    const pushes = await api("/pushes");
+    const mine = pushes.filter((p) => p.gain_table_id === chosen.id);
+    history.replaceChildren(mine.length ? table([{ label: "Push", key: "id", num: true }, { label: "Device", key: "device_id", num: true },
+      { label: "When", render: (p) => new Date(p.created_at).toLocaleString() },
+      { label: "Outcome", render: (p) => h("span", { class: `badge ${p.outcome === "succeeded" ? "ok" : p.outcome === "failed" ? "bad" : "warn"}` }, p.outcome) },
+      { label: "Detail", key: "detail" }], mine) : h("p", { class: "muted" }, "Never pushed."));
+  }
+  pushBtn.addEventListener("click", async () => {
+    const dev = devices.find((d) => d.id === Number(devSel.value));
+    const ok = await confirmDialog("Push this gain table?", h("p", {}, `Table ${chosen.id} “${chosen.name}” (sha256 ${chosen.content_hash.slice(0, 12)}…, ${chosen.speeds.length} rows) goes to ${dev.name} at ${dev.serial_url}. The bike keeps its previous table until the new one is verified whole.`), "Push");
+    if (!ok) return;
+    pushBtn.disabled = true; bar.value = 0; pstat.textContent = "queued";
+    try {
+      const push = await api(`/devices/${dev.id}/pushes`, { method: "POST", body: { gain_table_id: chosen.id } });
+      const job = await waitForJob(push.job_id, (j) => { bar.value = Math.round(100 * j.progress); pstat.textContent = `${j.status}: ${j.message || ""}`; });
+      const final = await api(`/pushes/${push.id}`);
+      bar.value = 100;
+      pstat.replaceChildren(h("span", { class: final.outcome === "succeeded" ? "ok" : "bad" }, `${final.outcome}: ${final.detail}`));
+      if (job.status !== "succeeded") toast(`push ${final.outcome}`);
+    } catch (err) { pstat.replaceChildren(errorBox(err)); }
+    pushBtn.disabled = false;
+    drawHistory();
+  });
+  await drawHistory();
+  root.dataset.ready = "gains";
+}

@@ -1,0 +1,95 @@
+// Review: weave eigenvalue against speed and Bode gains (steer torque to lean rate and to fork angle),
+// theory for matching off and on with the identified trial values as markers (thesis Figures 3-7 to 3-9).
+import { api } from "../api.js";
+import { h, field, errorBox, plot, plotDiv, fmt, COLORS, csv, download } from "../ui.js";
+
+export const title = "Review";
+
+const CTL = { sil: ["off", COLORS.off, "matching off (plant + SIL)"], mm: ["on", COLORS.on, "matching on"] };
+
+export async function render(root, query, { go }) {
+  const designs = await api("/designs");
+  if (!designs.length) { root.append(h("h1", {}, "Review"), h("p", {}, "No reference design yet: create one in the designer.")); return; }
+  const designId = Number(query.design) || (designs.find((d) => /thesis/i.test(d.name)) || designs[0]).id;
+  const highlight = query.trial ? Number(query.trial) : null;
+  const sel = h("select", { id: "review-design" }, designs.map((d) => h("option", { value: d.id, selected: d.id === designId }, `${d.id}: ${d.name}`)));
+  sel.addEventListener("change", () => go("review", { design: sel.value, ...(highlight ? { trial: highlight } : {}) }));
+  const bodeSpeed = h("input", { type: "number", id: "review-bode-speed", value: query.speed || "4", step: "0.5", min: "0.5", max: "10" });
+  bodeSpeed.addEventListener("change", () => go("review", { design: designId, speed: bodeSpeed.value, ...(highlight ? { trial: highlight } : {}) }));
+  const status = h("div", { "aria-live": "polite" }, h("span", { class: "muted" }, "computing theory and analysing trials…"));
+  const eig = plotDiv("review-eig", "Weave eigenvalue against speed: theory for matching off and on, and identified values", true);
+  const lean = plotDiv("review-bode-lean", "Bode gain from steer torque to lean rate");
+  const fork = plotDiv("review-bode-fork", "Bode gain from steer torque to fork angle");
+  const dl = h("div", { class: "row" });
+  root.append(h("h1", {}, "Review: theory against the trials"),
+    h("div", { class: "row" }, field("Design (plant and matching)", sel), field("Bode speed (m/s)", bodeSpeed), dl), status,
+    h("div", { class: "panel" }, h("h2", {}, "Weave eigenvalue against speed"), eig),
+    h("div", { class: "grid2" }, h("div", { class: "panel" }, h("h2", {}, "Steer torque → lean rate"), lean), h("div", { class: "panel" }, h("h2", {}, "Steer torque → fork angle"), fork)));
+
+  const [theory, markers] = await Promise.all([
+    api(`/plots/designs/${designId}/theory?speeds=1:6:51&bode_speed=${Number(bodeSpeed.value)}`),
+    api("/plots/review"),
+  ]);
+  const hl = highlight ? [...markers.weave, ...markers.bode].filter((m) => m.trial_id === highlight) : [];
+  status.replaceChildren(h("p", {}, `${markers.weave.length} weave fits and ${markers.bode.length} Bode points from trials`,
+    markers.skipped.length ? h("span", { class: "warn" }, ` · ${markers.skipped.length} trials skipped (${markers.skipped.map((s) => `${s.filename}: ${s.reason}`).join("; ")})`) : "",
+    highlight ? h("span", { id: "highlight-note" }, ` · trial ${highlight} highlighted (${hl.length} values)`) : ""));
+
+  // --- eigenvalues
+  const E = theory.eigen;
+  const traces = [];
+  for (const [key, label, color, dash] of [["off", "theory, matching off", COLORS.off, "solid"], ["on", "theory, matching on", COLORS.on, "solid"], ["reference_sil", "reference + SIL", COLORS.reference_sil, "dot"]]) {
+    for (const [part, axis, idx] of [["real", "y", 0], ["imag", "y2", 1]]) {
+      traces.push({ x: E.speeds, y: E[key].weave.map((p) => p[idx]), yaxis: axis, mode: "lines", name: label, legendgroup: key, showlegend: part === "real",
+        line: { color, dash, width: 2 }, meta: { theory: key, part }, hovertemplate: `${label}<br>v %{x:.2f} m/s<br>${part === "real" ? "σ" : "ω"} %{y:.3f}<extra></extra>` });
+    }
+  }
+  for (const [ctl, [key, color, label]] of Object.entries(CTL)) {
+    const pts = markers.weave.filter((m) => m.controller === ctl);
+    for (const [part, axis, k] of [["real", "y", "sigma"], ["imag", "y2", "omega"]]) {
+      traces.push({ x: pts.map((m) => m.speed_mps), y: pts.map((m) => m[k]), yaxis: axis, mode: "markers", name: `trials, ${label}`, legendgroup: `m-${key}`, showlegend: part === "real",
+        marker: { color, size: 8, symbol: pts.map((m) => (m.accepted ? "circle-open" : "x-thin-open")), line: { width: 2 } }, customdata: pts.map((m) => [m.filename, m.window[0], m.window[1], m.trial_id]),
+        meta: { measured: key, part, trial_ids: pts.map((m) => m.trial_id) },
+        hovertemplate: `%{customdata[0]}<br>rows %{customdata[1]}–%{customdata[2]}<br>v %{x:.2f} m/s<br>${part === "real" ? "σ" : "ω"} %{y:.3f}<extra>trial %{customdata[3]}</extra>` });
+    }
+  }
+  const hw = hl.filter((m) => "sigma" in m);
+  if (hw.length) for (const [axis, k] of [["y", "sigma"], ["y2", "omega"]]) {
+    traces.push({ x: hw.map((m) => m.speed_mps), y: hw.map((m) => m[k]), yaxis: axis, mode: "markers", name: `trial ${highlight}`, showlegend: axis === "y",
+      marker: { color: COLORS.measured, size: 13, symbol: "star" }, meta: { highlight: highlight, part: k }, hovertemplate: `trial ${highlight}<br>${k} %{y:.3f}<extra></extra>` });
+  }
+  await plot(eig, traces, { grid: { rows: 2, columns: 1 }, height: 600, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" },
+    yaxis: { title: { text: "real part σ (1/s)" }, domain: [0.55, 1] }, yaxis2: { title: { text: "imaginary part ω (rad/s)" }, domain: [0, 0.45] }, legend: { orientation: "h", y: -0.12 } });
+
+  // --- Bode
+  const B = theory.bode;
+  for (const [div, key, label] of [[lean, "lean_rate_db", "lean rate"], [fork, "fork_angle_db", "fork angle"]]) {
+    const tr = [["off", "theory, matching off", COLORS.off], ["on", "theory, matching on", COLORS.on]].map(([k, name, color]) => ({
+      x: B.frequencies_hz, y: B[k][key], mode: "lines", name, line: { color, width: 2 }, meta: { theory: k, output: key },
+      hovertemplate: `${name}<br>%{x:.2f} Hz<br>%{y:.2f} dB<extra></extra>` }));
+    for (const [ctl, [k, color, name]] of Object.entries(CTL)) {
+      const pts = markers.bode.filter((m) => m.controller === ctl && Math.abs((m.speed_mps ?? B.speed) - B.speed) < 0.26);
+      tr.push({ x: pts.map((m) => m.frequency_hz), y: pts.map((m) => m[key]), mode: "markers", name: `trials, ${name}`, marker: { color, size: 8, symbol: "circle-open", line: { width: 2 } },
+        customdata: pts.map((m) => [m.filename, m.trial_id]), meta: { measured: k, output: key, trial_ids: pts.map((m) => m.trial_id) },
+        hovertemplate: `%{customdata[0]}<br>%{x:.3f} Hz<br>%{y:.2f} dB<extra>trial %{customdata[1]}</extra>` });
+    }
+    const hb = hl.filter((m) => key in m);
+    if (hb.length) tr.push({ x: hb.map((m) => m.frequency_hz), y: hb.map((m) => m[key]), mode: "markers", name: `trial ${highlight}`, marker: { color: COLORS.measured, size: 13, symbol: "star" }, meta: { highlight, output: key } });
+    await plot(div, tr, { height: 420, xaxis: { title: { text: "frequency (Hz)" }, type: "log" }, yaxis: { title: { text: `|${label} / steer torque| (dB)` } },
+      title: { text: `at ${fmt(B.speed)} m/s`, font: { size: 13 } } });
+  }
+
+  dl.replaceChildren(
+    h("button", { type: "button", class: "secondary", id: "download-theory", onclick: () => {
+      const rows = E.speeds.map((v, i) => [v, ...["off", "on", "reference_sil"].flatMap((k) => E[k].weave[i])]);
+      download(`theory-eigen-design-${designId}.csv`, csv(["speed_mps", "off_sigma", "off_omega", "on_sigma", "on_omega", "ref_sil_sigma", "ref_sil_omega"], rows), "text/csv");
+      const bode = B.frequencies_hz.map((f, i) => [f, B.off.lean_rate_db[i], B.on.lean_rate_db[i], B.off.fork_angle_db[i], B.on.fork_angle_db[i]]);
+      download(`theory-bode-design-${designId}.csv`, csv(["frequency_hz", "off_lean_rate_db", "on_lean_rate_db", "off_fork_angle_db", "on_fork_angle_db"], bode), "text/csv");
+    } }, "Download theory (CSV)"),
+    h("button", { type: "button", class: "secondary", id: "download-markers", onclick: () => {
+      const rows = [...markers.weave.map((m) => [m.trial_id, m.filename, m.controller, m.speed_mps, m.sigma, m.omega, "", "", ""]),
+        ...markers.bode.map((m) => [m.trial_id, m.filename, m.controller, m.speed_mps, "", "", m.frequency_hz, m.lean_rate_db, m.fork_angle_db])];
+      download("trial-values.csv", csv(["trial_id", "file", "controller", "speed_mps", "sigma", "omega", "frequency_hz", "lean_rate_db", "fork_angle_db"], rows), "text/csv");
+    } }, "Download trial values (CSV)"));
+  root.dataset.ready = "review";
+}
