@@ -101,6 +101,14 @@ ROUTES: list[tuple[str, str, set[str], Req | None]] = [
     ("POST", "/api/diagnosis-runs", TRIALS, lambda e, w, r: {"json": {"trial_ids": [w["trial"]], "design_id": w["design"]}}),
     ("GET", "/api/diagnosis-runs", ALL, None),
     ("GET", "/api/diagnosis-runs/{run_id}", ALL, None),
+    # plot data for the browser UI (read-only computations)
+    ("POST", "/api/plots/design-preview", ALL, lambda e, w, r: {"json": {"bicycle_id": w["bike"], "changes": {"c": 0.07},
+                                                                          "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"],
+                                                                          "solve_at": 5.0, "speeds": "1:5:5", "suggest": False}}),
+    ("GET", "/api/plots/designs/{design_id}/theory", ALL, lambda e, w, r: {"params": {"speeds": "1:5:5", "frequencies": "1:2:3"}}),
+    ("GET", "/api/plots/designs/{design_id}/gains", ALL, None),
+    ("GET", "/api/plots/trials/{trial_id}/series", ALL, None),
+    ("GET", "/api/plots/review", ALL, None),
 ]
 PUBLIC = {("GET", "/api/health"), ("POST", "/api/auth/login")}
 
