@@ -54,6 +54,8 @@ class BodeObservation:
     fork_angle_db: float
     fork_rate_amplitude: float
     file: str
+    #: standard errors of the two gains from the sine fit, dB
+    gain_db_std: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -98,9 +100,8 @@ def _pooled_std(groups: dict[Any, list[float]]) -> float:
 def _bode_scatter(bode: tuple[BodeObservation, ...]) -> float:
     """Trial-to-trial spread of Bode gains (dB).
 
-    Windows of the same file are repeated measurements at one frequency: their pooled spread is
-    used when there are any; otherwise the robust (MAD) spread of second differences along
-    frequency, which a smooth response barely contributes to.
+    Windows of the same file are repeated measurements at one frequency: their robust pooled
+    spread is used when there are any; otherwise the sine fits' own standard errors.
     """
     groups: dict[Any, list[float]] = {}
     for o in bode:
@@ -111,15 +112,10 @@ def _bode_scatter(bode: tuple[BodeObservation, ...]) -> float:
             for d in (np.asarray(v) - np.median(v)) * np.sqrt(len(v) / (len(v) - 1))]
     if len(devs) >= 4:
         return float(1.4826 * np.median(np.abs(devs)))
-    spreads = []
-    for ctl in {o.controller for o in bode}:
-        obs = sorted((o for o in bode if o.controller == ctl), key=lambda o: o.frequency_hz)
-        for key in ("lean_rate_db", "fork_angle_db"):
-            y = np.array([getattr(o, key) for o in obs])
-            if y.size >= 4:
-                d2 = np.diff(y, 2) / np.sqrt(6.0)
-                spreads.append(1.4826 * np.median(np.abs(d2 - np.median(d2))))
-    return float(np.mean(spreads)) if spreads else float("nan")
+    # no repeated windows: the sine fits' own standard errors (RMS), i.e. the measurement noise
+    stds = np.array([o.gain_db_std for o in bode])
+    stds = stds[np.isfinite(stds)]
+    return float(np.sqrt(np.mean(stds**2))) if stds.size else float("nan")
 
 
 def _amplitude(x: NDArray[np.float64]) -> float:
@@ -170,9 +166,10 @@ def collect_observations(experiment: Experiment, analysis: ExperimentAnalysis | 
                         or coherence < MIN_COHERENCE:
                     rejected += 1
                     continue
+                std = float(np.hypot(entry.get("lean_rate_db_std", np.nan), entry.get("fork_angle_db_std", np.nan)) / np.sqrt(2))
                 bode.append(BodeObservation(ctl, float(trial.speed_mps), float(entry["frequency_hz"]),
                                             float(entry["lean_rate_db"]), float(entry["fork_angle_db"]), amp,
-                                            result.file))
+                                            result.file, std))
     groups_s: dict[Any, list[float]] = {}
     groups_w: dict[Any, list[float]] = {}
     for o in weave:
