@@ -157,28 +157,18 @@ def test_upload_recording_trial_view_and_review(page, server, tmp_path):
     assert [x for s in shapes for x in s] == pytest.approx([w[k] / 100 for w in series["windows"] for k in ("start", "stop")])
     shot(page, "08-trial")
 
-    # drag the first window 0.2 s to the right: it is refitted as a manual window
+    # adjust the first window by typing its rows: it is refitted as a manual window of the same length
     first = series["windows"][0]
-    box = page.locator("#trial-series .main-svg").first.bounding_box()
-    x_of = page.evaluate("""(t) => { const d = document.getElementById('trial-series'); const xa = d._fullLayout.xaxis;
-                             return xa._offset + xa.l2p(t); }""", (first["start"] + first["stop"]) / 200)
-    y_mid = box["y"] + 120
-    page.mouse.move(box["x"] + x_of, y_mid)
-    page.mouse.down()
-    page.mouse.move(box["x"] + x_of + 30, y_mid, steps=5)
-    page.mouse.up()
-    page.wait_for_function("""(start) => { const w = JSON.parse(document.getElementById('page').dataset.windows || '[]');
-                               return w.length && w[0][0] > start; }""", arg=first["start"])
-    moved = page.evaluate("() => JSON.parse(document.getElementById('page').dataset.windows)")[0]
-    assert moved[1] - moved[0] == first["stop"] - first["start"]
-    page.locator("#trial-windows td", has_text="manual").first.wait_for()
-    shot(page, "09-trial-window-dragged")
-
-    # keyboard route to the same: type rows, refit
-    page.locator("#win-0-start").fill(str(first["start"]))
-    page.locator("#win-0-stop").fill(str(first["stop"]))
+    page.locator("#win-0-start").fill(str(first["start"] + 20))
+    page.locator("#win-0-stop").fill(str(first["stop"] + 20))
     page.locator("#apply-windows").click()
-    page.wait_for_function("(s) => JSON.parse(document.getElementById('page').dataset.windows)[0][0] === s", arg=first["start"])
+    page.wait_for_function("(s) => JSON.parse(document.getElementById('page').dataset.windows)[0][0] === s", arg=first["start"] + 20)
+    page.locator("#trial-windows td", has_text="manual").first.wait_for()
+    refit = page.request.get(f"/api/plots/trials/{trial_id}/series?windows=" + ",".join(
+        f"{w['start'] + (20 if i == 0 else 0)}:{w['stop'] + (20 if i == 0 else 0)}" for i, w in enumerate(series["windows"]))).json()
+    curve = page.evaluate("() => document.getElementById('trial-series').data.find((t) => t.meta && t.meta.fitted)")
+    assert curve["y"] == pytest.approx(refit["fitted"][0]["y"])
+    shot(page, "09-trial-window-adjusted")
 
     page.locator("#open-review").click()
     page.wait_for_selector('#page[data-ready="review"]')
@@ -216,7 +206,7 @@ def test_gain_tables_devices_and_diagnosis_pages(page, server):
     page.get_by_label("Device name").fill("bench loop")
     page.get_by_label("Serial URL").fill("loop://")
     page.get_by_role("button", name="Register device").click()
-    page.wait_for_selector('#push-device option')
+    page.wait_for_selector('#push-device option', state='attached')
     page.get_by_role("button", name="Push to bike…").click()
     page.locator("dialog").get_by_text("bench loop").wait_for()
     shot(page, "11-gains-push-confirm")

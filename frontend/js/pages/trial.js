@@ -48,7 +48,7 @@ export async function render(root, query) {
         showlegend: false, meta: { fitted: c.signal, window: c.window }, hovertemplate: `fit ${c.signal}<br>t %{x:.2f} s<br>%{y:.4f}<extra></extra>` });
     }
     const dt = 1 / data.sample_rate_hz;
-    const shapes = data.windows.map((w) => ({ type: "rect", xref: "x", yref: "paper", x0: w.start * dt, x1: w.stop * dt, y0: 0, y1: 1,
+    const shapes = data.windows.map((w) => ({ type: "rect", editable: true, xref: "x", yref: "paper", x0: w.start * dt, x1: w.stop * dt, y0: 0, y1: 1,
       fillcolor: w.source === "manual" ? "rgba(179,38,30,0.12)" : "rgba(11,92,173,0.12)", line: { width: 1, color: w.source === "manual" ? "#b3261e" : "#0b5cad" } }));
     const n = sig.length, gap = 0.03, hgt = (1 - gap * (n - 1)) / n;
     const layout = { height: 160 * n + 80, shapes, showlegend: false, margin: { l: 70, r: 20, t: 20, b: 44 },
@@ -65,7 +65,10 @@ export async function render(root, query) {
       const moved = Object.keys(ev).filter((k) => /^shapes\[\d+\]\.x[01]$/.test(k));
       if (!moved.length) return;
       const dt = 1 / data.sample_rate_hz;
-      windows = ts.layout.shapes.map((s) => [Math.max(0, Math.round(Math.min(s.x0, s.x1) / dt)), Math.min(data.t.length, Math.round(Math.max(s.x0, s.x1) / dt))]);
+      const next = ts.layout.shapes.map((s) => [Math.max(0, Math.round(Math.min(s.x0, s.x1) / dt)), Math.min(data.t.length, Math.round(Math.max(s.x0, s.x1) / dt))]);
+      // a click without movement also reports the shapes: refit only when a window really moved
+      if (next.every(([a, b], i) => data.windows[i] && data.windows[i].start === a && data.windows[i].stop === b)) return;
+      windows = next;
       toast("window moved: refitting");
       load();
     });
