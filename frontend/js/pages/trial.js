@@ -19,7 +19,7 @@ export async function render(root, query) {
       trial.frequency_hz ? ` · ${fmt(trial.frequency_hz)} Hz` : "", " · ", h("a", { href: `#/review?trial=${id}`, id: "open-review" }, "open the review plots"), " · ",
       h("a", { href: `/api/trials/${id}/content`, download: trial.filename }, "download the file")),
     status, h("div", { class: "panel" }, ts),
-    h("div", { class: "grid2" }, h("div", { class: "panel" }, h("h2", {}, "Windows"), winBox), h("div", { class: "panel" }, h("h2", {}, "Fits"), fitBox)),
+    h("div", { class: "grid2" }, h("div", { class: "panel" }, h("h2", {}, "Windows"), h("div", { class: "scroll" }, winBox)), h("div", { class: "panel" }, h("h2", {}, "Fits"), fitBox)),
     h("div", { class: "panel" }, h("h2", {}, "Review"), reviewBox));
 
   let data = null;

@@ -234,8 +234,8 @@ def _analysis(trial: Trial, rec: Any, windows: list[tuple[int, int]] | None, met
         if windows is not None:
             auto = list(segment_recording(rec))
             kind = rec.metadata.kind
-            wins = [override_window(auto[i], a, b) if i < len(auto) else Window(a, b, kind, source="manual", note="drawn by hand")
-                    for i, (a, b) in enumerate(windows)]
+            wins = [(auto[i] if (auto[i].start, auto[i].stop) == (a, b) else override_window(auto[i], a, b)) if i < len(auto)
+                    else Window(a, b, kind, source="manual", note="drawn by hand") for i, (a, b) in enumerate(windows)]
         return analyse_recording(rec, wins, method=method, file=trial.filename)
 
     key = ("analysis", trial.sha256, trial.kind, trial.controller, trial.speed_mps, trial.frequency_hz, tuple(windows or ()), method)
