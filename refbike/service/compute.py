@@ -16,9 +16,17 @@ from refbike.dynamics.errors import MatchingInfeasible, ParameterError
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet, parameter_set_from_dict
+from refbike.dynamics.closed_loop import reference_loop
+from refbike.dynamics.controllers import ModelMatching, SilController
+from refbike.dynamics.gain_table import GainTable as TableNumbers, build_gain_table
+from refbike.dynamics.safety import SafetyReport, check_gain_table
 from refbike.dynamics.whipple import state_space
 
-__all__ = ["parse_document", "parse_speeds", "solve_design", "design_reference_system", "eigen_doc", "gain_table_hash", "csv_text", "c_header"]
+__all__ = ["parse_document", "parse_speeds", "solve_design", "design_reference_system", "eigen_doc", "gain_table_hash", "csv_text",
+           "c_header", "LAB_SIL", "design_matching", "gain_table_for_design", "push_gate"]
+
+#: the SIL controller the lab's firmware runs (v_avg 6.5 m/s, k_low 2, k_high 0.7)
+LAB_SIL = SilController(6.5, 2.0, 0.7)
 
 MAX_SPEEDS = 2000
 
@@ -160,3 +168,23 @@ def c_header(name: str, content_hash: str, speeds: list[float], F_total: list[li
         f"/* {safe} */\n"
         f"static const float refbike_gain_table[REFBIKE_GAIN_TABLE_ROWS][7] = {{\n{rows}\n}};\n\n#endif\n"
     )
+
+
+def design_matching(plant: ParameterSet, rev_fields: dict[str, Any], sil: SilController = LAB_SIL) -> ModelMatching:
+    """The model-matching controller (with SIL) of a stored design, designed from its plant."""
+    solved = solve_reference(plant, rev_fields["changes"], rev_fields["dependent"], rev_fields["solve_at"])
+    return ModelMatching(plant, solved, sil)
+
+
+def gain_table_for_design(plant: ParameterSet, rev_fields: dict[str, Any], v_min: float, v_max: float, tolerance: float,
+                          sil: SilController = LAB_SIL) -> TableNumbers:
+    """A firmware table of a design, its grid refined until the weave is within ``tolerance``."""
+    return build_gain_table(plant, design_matching(plant, rev_fields, sil), v_min, v_max, tolerance)
+
+
+def push_gate(plant: ParameterSet, rev_fields: dict[str, Any], speeds: list[float], F_total: list[list[float]],
+              G: list[list[float]], sil: SilController = LAB_SIL) -> SafetyReport:
+    """The safety gate for a stored table against the behaviour its design intends (reference + SIL)."""
+    controller = design_matching(plant, rev_fields, sil)
+    table = TableNumbers(np.asarray(speeds, dtype=float), np.asarray(F_total, dtype=float), np.asarray(G, dtype=float))
+    return check_gain_table(plant, table, reference_loop(controller.reference, sil))

@@ -231,6 +231,20 @@ class DeviceOut(BaseModel):
 
 class PushIn(Strict):
     gain_table_id: Id
+    confirm_device: str | None = Field(default=None, max_length=200,
+                                       description="the device's name, typed by the person pushing (required to push)")
+    confirm_table_hash: str | None = Field(default=None, min_length=8, max_length=64,
+                                           description="the table's content hash or its first 8+ characters (required)")
+
+
+class GainTableFromDesignIn(Strict):
+    name: str = Field(min_length=1, max_length=200)
+    design_id: Id
+    design_version: int | None = Field(default=None, ge=1, le=MAX_ID)
+    v_min: float = Field(default=1.0, gt=0, le=30, description="m/s")
+    v_max: float = Field(default=8.0, gt=0, le=30, description="m/s")
+    tolerance: float = Field(default=0.01, gt=0, le=0.5, description="allowed relative error of the closed-loop weave")
+    notes: str = Field(default="", max_length=20000)
 
 
 class PushOut(BaseModel):

@@ -17,6 +17,7 @@ from urllib.parse import quote
 import pytest
 from fastapi.testclient import TestClient
 
+from refbike.service.demo_data import THESIS_PLANT
 from refbike.service import auth
 from refbike.service.app import create_app
 from refbike.service.db import make_engine, make_sessionmaker
@@ -150,6 +151,11 @@ def teensy_log(seed: int = 0, rows: int = 300) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
+def confirmed_push(device: dict[str, Any], table: dict[str, Any]) -> dict[str, Any]:
+    """A push request that names the device and the table, as the confirm dialog does."""
+    return {"gain_table_id": table["id"], "confirm_device": device["name"], "confirm_table_hash": table["content_hash"][:12]}
+
+
 def seed_world(env: Env) -> dict[str, Any]:
     """One of each resource, made by the admin."""
     c, h = env.client, env.h("admin")
@@ -159,14 +165,22 @@ def seed_world(env: Env) -> dict[str, Any]:
                     headers=h).json()
     table = c.post("/api/gain-tables", json={"name": "t", "speeds": [1.0, 2.0], "F_total": [[1, 2, 3, 4], [5, 6, 7, 8]],
                                              "G": [[0.1, 0.2], [0.3, 0.4]]}, headers=h).json()
+    thesis = c.post("/api/bicycles", json={"document": THESIS_PLANT}, headers=h).json()
+    thesis_design = c.post("/api/designs", json={"name": "thesis", "bicycle_id": thesis["id"], "changes": {"c": 0.0763},
+                                                "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"], "solve_at": "each_speed"},
+                           headers=h).json()
+    design_table = c.post("/api/gain-tables/from-design", json={"name": "from design", "design_id": thesis_design["id"]},
+                          headers=h).json()
     device = c.post("/api/devices", json={"name": "bike", "serial_url": "loop://"}, headers=h).json()
     trial = c.post("/api/trials", files={"file": ("t.log", teensy_log(0))}, data={"kind": "impulse", "controller": "sil",
                                                                                   "speed_mps": "3"}, headers=h).json()
-    push = c.post(f"/api/devices/{device['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
+    push = c.post(f"/api/devices/{device['id']}/pushes", json=confirmed_push(device, design_table), headers=h).json()
     analysis = c.post(f"/api/trials/{trial['id']}/analyses", json={}, headers=h).json()
     run = c.post("/api/diagnosis-runs", json={"trial_ids": [trial["id"]], "design_id": design["id"]}, headers=h).json()
     job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bike["id"], "speeds": [4.0]}}, headers=h).json()
-    return {"bike": bike["id"], "design": design["id"], "table": table["id"], "device": device["id"], "trial": trial["id"],
+    return {"bike": bike["id"], "design": design["id"], "table": table["id"], "design_table": design_table["id"],
+            "design_table_hash": design_table["content_hash"], "device": device["id"], "device_name": device["name"],
+            "trial": trial["id"],
             "push": push["id"], "analysis": analysis["id"], "run": run["id"], "job": job["id"]}
 
 

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from refbike.service.demo_data import THESIS_PLANT
 from refbike.service.jobs import run_one
-from svc_support import BENCHMARK_DOC, Env, teensy_log
+from svc_support import confirmed_push, BENCHMARK_DOC, Env, teensy_log
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-thesis-2024"
 
@@ -137,9 +138,9 @@ def test_trial_bytes_kept_verbatim(env: Env) -> None:
 
 def test_push_records_who_when_which_and_outcome(env: Env) -> None:
     c, h = env.client, env.h("designer")
-    table = c.post("/api/gain-tables", json={"name": "t", "speeds": [1.0], "F_total": [[1, 2, 3, 4]], "G": [[0, 1]]}, headers=h).json()
+    table = _design_table(env)
     dev = c.post("/api/devices", json={"name": "sbw", "serial_url": "loop://"}, headers=h).json()
-    push = c.post(f"/api/devices/{dev['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
+    push = c.post(f"/api/devices/{dev['id']}/pushes", json=confirmed_push(dev, table), headers=h).json()
     assert push["outcome"] == "pending" and push["user_id"] == env.user_ids["designer"] and push["job_id"]
     assert run_one(env.sessions()) == push["job_id"]
     done = c.get(f"/api/pushes/{push['id']}", headers=h).json()
@@ -175,11 +176,9 @@ def test_push_to_the_simulated_bike_activates_the_table(env: Env) -> None:
             except OSError:
                 time.sleep(0.1)
         c, h = env.client, env.h("designer")
-        speeds = [1.0 + 0.5 * i for i in range(9)]
-        table = c.post("/api/gain-tables", json={"name": "sim", "speeds": speeds, "F_total": [[-1.0, 2.0, -0.1, 0.01]] * 9,
-                                                 "G": [[0.0, 1.0]] * 9}, headers=h).json()
+        table = _design_table(env)
         dev = c.post("/api/devices", json={"name": "simbike", "serial_url": f"socket://127.0.0.1:{port}"}, headers=h).json()
-        push = c.post(f"/api/devices/{dev['id']}/pushes", json={"gain_table_id": table["id"]}, headers=h).json()
+        push = c.post(f"/api/devices/{dev['id']}/pushes", json=confirmed_push(dev, table), headers=h).json()
         run_one(env.sessions())
         done = c.get(f"/api/pushes/{push['id']}", headers=h).json()
         assert done["outcome"] == "succeeded", done
@@ -188,3 +187,48 @@ def test_push_to_the_simulated_bike_activates_the_table(env: Env) -> None:
     finally:
         bike.terminate()
         bike.wait(10)
+
+
+def _design_table(env: Env) -> dict:
+    """A gain table computed from a stored design (the only kind the safety gate lets through)."""
+    c, h = env.client, env.h("designer")
+    # the thesis bicycle: its SIL-stabilised loops are stable at the table's speeds, so the gate can judge it
+    bike = c.post("/api/bicycles", json={"document": THESIS_PLANT}, headers=h).json()
+    design = c.post("/api/designs", json={"name": "trail", "bicycle_id": bike["id"], "changes": {"c": 0.0763},
+                                         "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"], "solve_at": "each_speed"},
+                    headers=h).json()
+    r = c.post("/api/gain-tables/from-design", json={"name": "from design", "design_id": design["id"]}, headers=h)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def test_push_needs_confirmation_naming_device_and_table(env: Env) -> None:
+    c, h = env.client, env.h("designer")
+    table = _design_table(env)
+    dev = c.post("/api/devices", json={"name": "sbw2", "serial_url": "loop://"}, headers=h).json()
+    url = f"/api/devices/{dev['id']}/pushes"
+    r = c.post(url, json={"gain_table_id": table["id"]}, headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "confirm_device"
+    r = c.post(url, json={**confirmed_push(dev, table), "confirm_table_hash": "0" * 12}, headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "confirm_table_hash"
+    assert c.get(url, headers=h).json() == []  # nothing was sent
+
+
+def test_safety_gate_refuses_and_logs_an_unsafe_table(env: Env) -> None:
+    c, h = env.client, env.h("designer")
+    good = _design_table(env)
+    F = [[f1, f2, f3 - 40.0, f4] for f1, f2, f3, f4 in good["F_total"]]  # positive lean-rate feedback
+    bad = c.post("/api/gain-tables", json={"name": "bad", "speeds": good["speeds"], "F_total": F, "G": good["G"],
+                                           "design_id": good["design_revision"]["design_id"]}, headers=h).json()
+    dev = c.post("/api/devices", json={"name": "sbw3", "serial_url": "loop://"}, headers=h).json()
+    r = c.post(f"/api/devices/{dev['id']}/pushes", json=confirmed_push(dev, bad), headers=h)
+    assert r.status_code == 422, r.text
+    problem = r.json()
+    assert problem["title"] == "Refused by the safety gate" and problem["field"] == "gain_table_id"
+    logged = c.get(f"/api/devices/{dev['id']}/pushes", headers=h).json()
+    assert [p["outcome"] for p in logged] == ["not_sent"] and "safety gate" in logged[0]["detail"]
+    # a table stored without its design cannot be checked, so it is not sent either
+    loose = c.post("/api/gain-tables", json={"name": "loose", "speeds": [1.0, 2.0], "F_total": [[0, 0, 1, 0]] * 2,
+                                             "G": [[0, 1]] * 2}, headers=h).json()
+    r = c.post(f"/api/devices/{dev['id']}/pushes", json=confirmed_push(dev, loose), headers=h)
+    assert r.status_code == 422 and "design" in r.json()["detail"]

@@ -76,11 +76,16 @@ export async function render(root, query, { go }) {
   }
   pushBtn.addEventListener("click", async () => {
     const dev = devices.find((d) => d.id === Number(devSel.value));
-    const ok = await confirmDialog("Push this gain table?", h("p", {}, `Table ${chosen.id} “${chosen.name}” (sha256 ${chosen.content_hash.slice(0, 12)}…, ${chosen.speeds.length} rows) goes to ${dev.name} at ${dev.serial_url}. The bike keeps its previous table until the new one is verified whole.`), "Push");
+    // the person pushing names the bike: the server refuses a push whose confirmation does not match
+    const typed = h("input", { id: "push-confirm-name", autocomplete: "off" });
+    const ok = await confirmDialog("Push this gain table?", h("div", {},
+      h("p", {}, `Table ${chosen.id} “${chosen.name}” (sha256 ${chosen.content_hash.slice(0, 12)}…, ${chosen.speeds.length} rows) goes to ${dev.name} at ${dev.serial_url}. The bike keeps its previous table until the new one is verified whole; the server's safety gate checks the table first.`),
+      field(`Type the bike's name (${dev.name}) to confirm`, typed)), "Push");
     if (!ok) return;
     pushBtn.disabled = true; bar.value = 0; pstat.textContent = "queued";
     try {
-      const push = await api(`/devices/${dev.id}/pushes`, { method: "POST", body: { gain_table_id: chosen.id } });
+      const push = await api(`/devices/${dev.id}/pushes`, { method: "POST", body: { gain_table_id: chosen.id,
+        confirm_device: typed.value, confirm_table_hash: chosen.content_hash.slice(0, 12) } });
       const job = await waitForJob(push.job_id, (j) => { bar.value = Math.round(100 * j.progress); pstat.textContent = `${j.status}: ${j.message || ""}`; });
       const final = await api(`/pushes/${push.id}`);
       bar.value = 100;

@@ -5,6 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter
 from sqlalchemy import select, update
 
+from refbike.dynamics.errors import MatchingInfeasible
+from refbike.dynamics.parameters import parameter_set_from_dict
+from refbike.service.compute import push_gate
 from refbike.service.deps import PusherUser, Reader, SessionDep
 from refbike.service.jobs import submit_job
 from refbike.service.problems import Problem
@@ -70,14 +73,45 @@ def create_push(device_id: IdPath, body: PushIn, user: PusherUser, db: SessionDe
     device = _device(db, device_id)
     if device.retired:
         raise Problem(409, "Conflict", f"device {device_id} is retired", "device_id")
-    if db.get(GainTable, body.gain_table_id) is None:
+    table = db.get(GainTable, body.gain_table_id)
+    if table is None:
         raise Problem(422, "Invalid request", f"no gain table {body.gain_table_id}", "gain_table_id")
+    if body.confirm_device != device.name:
+        raise Problem(422, "Confirmation needed", f"type the device's name {device.name!r} to confirm the push", "confirm_device")
+    if not body.confirm_table_hash or not table.content_hash.startswith(body.confirm_table_hash):
+        raise Problem(422, "Confirmation needed", f"give the table's hash {table.content_hash[:12]}... to confirm the push",
+                      "confirm_table_hash")
+    _safety_gate(db, device_id, table, user.id)
     push = Push(device_id=device_id, gain_table_id=body.gain_table_id, user_id=user.id, outcome="pending")
     db.add(push)
     db.flush()
     job = submit_job(db, "push", {"push_id": push.id}, user.id)
     db.commit()
     return push_out(push, job.id)
+
+
+def _safety_gate(db, device_id: int, table: GainTable, user_id: int) -> None:
+    """Refuse (and log) a push whose table fails the safety gate or cannot be checked."""
+    if table.design_revision is None:
+        failures = ["the safety gate needs the design the table was computed from; store it with its design"]
+        report = None
+    else:
+        rev = table.design_revision
+        plant = parameter_set_from_dict(rev.plant_revision.document)
+        fields = {"changes": rev.changes, "dependent": rev.dependent, "solve_at": rev.solve_at}
+        try:
+            report = push_gate(plant, fields, table.speeds, table.F_total, table.G)
+            failures = report.failures()
+        except (MatchingInfeasible, ValueError) as exc:
+            report, failures = None, [f"the design cannot be checked: {exc}"]
+    if not failures:
+        return
+    refused = Push(device_id=device_id, gain_table_id=table.id, user_id=user_id, outcome="not_sent",
+                   detail="refused by the safety gate: " + "; ".join(failures))
+    db.add(refused)
+    db.commit()
+    raise Problem(422, "Refused by the safety gate", "; ".join(failures), "gain_table_id", push_id=refused.id,
+                  checks=report.to_dict()["checks"] if report is not None else [])
 
 
 def _push_job_id(db, push_id: int) -> int | None:

@@ -9,10 +9,12 @@ from typing import Literal
 from fastapi import APIRouter, Response
 from sqlalchemy import select
 
-from refbike.service.compute import c_header, csv_text, gain_table_hash
+from refbike.dynamics.errors import MatchingInfeasible
+from refbike.dynamics.parameters import parameter_set_from_dict
+from refbike.service.compute import c_header, csv_text, gain_table_for_design, gain_table_hash
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import GainTableIn, GainTableOut, IdPath
+from refbike.service.schemas import GainTableFromDesignIn, GainTableIn, GainTableOut, IdPath
 from refbike.service.serializers import gain_table_out
 from refbike.store import repositories as repo
 from refbike.store.models import GainTable
@@ -59,6 +61,38 @@ def create_table(body: GainTableIn, user: DesignerUser, db: SessionDep, response
         raise Problem(422, "Invalid request", "design_version needs design_id", "design_version")
     row = GainTable(name=body.name, content_hash=digest, design_revision_id=design_rev_id, speeds=speeds, F_total=F, G=G,
                     notes=body.notes, created_by=user.id)
+    db.add(row)
+    db.commit()
+    return gain_table_out(db.get(GainTable, row.id))
+
+
+@router.post("/from-design", response_model=GainTableOut, status_code=201,
+             summary="Compute and store the firmware table of a design (grid refined until the closed-loop weave is "
+                     "within the tolerance of the exact gains over v_min-v_max)")
+def create_table_from_design(body: GainTableFromDesignIn, user: DesignerUser, db: SessionDep, response: Response) -> dict:
+    if not body.v_min < body.v_max:
+        raise Problem(422, "Invalid request", f"v_min {body.v_min} must be below v_max {body.v_max}", "v_min")
+    rev = repo.design_revision(db, body.design_id, body.design_version)
+    plant = parameter_set_from_dict(rev.plant_revision.document)
+    fields = {"changes": rev.changes, "dependent": rev.dependent, "solve_at": rev.solve_at}
+    try:
+        numbers = gain_table_for_design(plant, fields, body.v_min, body.v_max, body.tolerance)
+    except MatchingInfeasible as exc:
+        raise Problem(422, "Design not matchable", str(exc), "design_id") from None
+    except ValueError as exc:
+        raise Problem(422, "Invalid request", str(exc), "tolerance") from None
+    speeds = [float(v) for v in numbers.speeds]
+    F = [[float(x) for x in row] for row in numbers.F_total]
+    G = [[float(x) for x in row] for row in numbers.G]
+    digest = gain_table_hash(speeds, F, G)
+    existing = db.scalar(select(GainTable).where(GainTable.content_hash == digest))
+    if existing is not None:
+        response.status_code = 200
+        return gain_table_out(existing)
+    note = (f"computed from design {body.design_id} v{rev.version}: weave within {numbers.weave_error_bound:.2%} of the exact "
+            f"gains over {body.v_min:g}-{body.v_max:g} m/s")
+    row = GainTable(name=body.name, content_hash=digest, design_revision_id=rev.id, speeds=speeds, F_total=F, G=G,
+                    notes="\n".join(filter(None, [note, body.notes])), created_by=user.id)
     db.add(row)
     db.commit()
     return gain_table_out(db.get(GainTable, row.id))
