@@ -25,12 +25,19 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+#: where the demo's simulated bike listens (a pyserial URL the bridge connects to)
+SIMBIKE_URL = "socket://127.0.0.1:5760"
+
+
 def start_extra_processes(settings: Any, args: argparse.Namespace) -> list[subprocess.Popen]:
-    """Hook: processes to run beside the service in demo mode (e.g. the simulated bike). None yet.
+    """Processes to run beside the service in demo mode: the simulated bike on :data:`SIMBIKE_URL`.
 
     Return started :class:`subprocess.Popen` objects; ``run`` terminates them when the service stops.
     """
-    return []
+    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", SIMBIKE_URL],
+                            stdout=subprocess.DEVNULL)
+    print(f"RefBike demo: simulated bike at {SIMBIKE_URL} (device 'simulated bike')", file=sys.stderr)
+    return [bike]
 
 
 def run(args: argparse.Namespace) -> dict | None:
@@ -51,7 +58,7 @@ def run(args: argparse.Namespace) -> dict | None:
     if args.demo:
         engine = make_engine(url)
         with make_sessionmaker(engine)() as db:
-            ids = load_demo_data(db)
+            ids = load_demo_data(db, simulated_bike_url=SIMBIKE_URL)
             name, password = ensure_demo_admin(db, settings)
         engine.dispose()
         print(f"RefBike demo: bicycles {ids['benchmark_bicycle']} (benchmark) and {ids['thesis_bicycle']} (thesis), "

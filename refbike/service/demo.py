@@ -15,11 +15,12 @@ from refbike.service.demo_data import BENCHMARK, THESIS_DESIGN, THESIS_PLANT
 from refbike.service.migrate import PROJECT_ROOT
 from refbike.service.settings import Settings
 from refbike.store import repositories as repo
-from refbike.store.models import Bicycle, Design, User
+from refbike.store.models import Bicycle, Design, Device, User
 
 __all__ = ["thesis_plant_document", "load_demo_data", "ensure_demo_admin", "DEMO_ADMIN"]
 
 DEMO_ADMIN = "admin"
+SIMULATED_BIKE = "simulated bike"
 SHARED_PLANT = PROJECT_ROOT.parent / "shared" / "data" / "sbw-thesis-2024" / "plant.json"
 
 
@@ -38,8 +39,8 @@ def _bicycle(db: Session, doc: dict[str, Any], user_id: int | None) -> int:
     return repo.add_bicycle(db, clean, user_id, "demo data").bicycle_id
 
 
-def load_demo_data(db: Session, user_id: int | None = None) -> dict[str, int]:
-    """Add the demo bicycles and design unless present; returns their ids."""
+def load_demo_data(db: Session, user_id: int | None = None, simulated_bike_url: str | None = None) -> dict[str, int]:
+    """Add the demo bicycles, design (and the simulated bike as a device) unless present; returns their ids."""
     bench_id = _bicycle(db, BENCHMARK, user_id)
     thesis_id = _bicycle(db, thesis_plant_document(), user_id)
     design_id = db.scalar(select(Design.id).where(Design.name == THESIS_DESIGN["name"]))
@@ -51,7 +52,17 @@ def load_demo_data(db: Session, user_id: int | None = None) -> dict[str, int]:
         fields = {"plant_revision_id": plant_rev.id, "changes": THESIS_DESIGN["changes"], "dependent": THESIS_DESIGN["dependent"],
                   "solve_at": THESIS_DESIGN["solve_at"], "message": "thesis Table 3-1 reference", **solved}
         design_id = repo.add_design(db, THESIS_DESIGN["name"], thesis_id, fields, user_id).design_id
-    return {"benchmark_bicycle": bench_id, "thesis_bicycle": thesis_id, "thesis_design": design_id}
+    ids = {"benchmark_bicycle": bench_id, "thesis_bicycle": thesis_id, "thesis_design": design_id}
+    if simulated_bike_url is not None:
+        device_id = db.scalar(select(Device.id).where(Device.name == SIMULATED_BIKE))
+        if device_id is None:
+            device = Device(name=SIMULATED_BIKE, serial_url=simulated_bike_url, version=1, created_by=user_id,
+                            notes="the simulated bike that refbike serve --demo starts (python -m device_bridge.simbike)")
+            db.add(device)
+            db.commit()
+            device_id = device.id
+        ids["simulated_bike"] = device_id
+    return ids
 
 
 def ensure_demo_admin(db: Session, settings: Settings) -> tuple[str, str]:
