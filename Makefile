@@ -19,6 +19,7 @@ serve: $(STAMP)
 
 test: $(STAMP)
 	bash scripts/ensure-services.sh
+	bash scripts/ensure-browser.sh
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
