@@ -57,11 +57,33 @@ services:
       DATABASE_URL: postgresql+psycopg://refbike:${POSTGRES_PASSWORD:-}@db:5432/refbike
       REFBIKE_LOG_LEVEL: info
       REFBIKE_JOBS_THREADS: "2"
+      # sensitivity studies run their batches on the Dask cluster below
+      REFBIKE_DASK_SCHEDULER: tcp://dask-scheduler:8786
     depends_on:
       db:
         condition: service_healthy
       web:
         condition: service_healthy
+      dask-scheduler:
+        condition: service_started
+
+  dask-scheduler:
+    image: refbike:latest
+    build: .
+    command: ["dask", "scheduler", "--port", "8786", "--dashboard-address", ":8787"]
+    restart: unless-stopped
+
+  dask-worker:
+    image: refbike:latest
+    build: .
+    command: ["dask", "worker", "tcp://dask-scheduler:8786", "--nworkers", "1", "--nthreads", "1"]
+    environment:
+      OMP_NUM_THREADS: "1"
+    deploy:
+      replicas: 2
+    depends_on:
+      - dask-scheduler
+    restart: unless-stopped
 
 volumes:
   pgdata:
