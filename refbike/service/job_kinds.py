@@ -169,6 +169,7 @@ def _recording(trial: Trial) -> Any:
 @job_kind("analysis")
 def analysis(ctx: JobContext) -> Any:
     """Weave fit (impulse trial) or Bode gains (sine trial) of one stored trial."""
+    from refbike.service.routers.windows import build_windows, stored_windows
     from refbike.trials.analysis import analyse_recording
 
     with ctx.sessions() as db:
@@ -177,9 +178,13 @@ def analysis(ctx: JobContext) -> Any:
             raise JobFailed(f"no trial {ctx.params['trial_id']}", "trial_id")
         rec = _recording(trial)
         name = trial.filename
+        kept = stored_windows(db, trial.id)  # the windows a person adjusted win (newest row)
+        kept_id, pairs = (kept.id, kept.windows) if kept is not None and kept.windows is not None else (None, None)
     ctx.progress(0.1, "segmenting and fitting")
     method = ctx.params.get("method", "default")
-    return plain(analyse_recording(rec, method=method, file=name).as_dict())
+    wins = build_windows(rec, [(int(a), int(b)) for a, b in pairs]) if pairs is not None else None
+    doc = analyse_recording(rec, wins, method=method, file=name).as_dict()
+    return plain({**doc, "stored_windows_id": kept_id})
 
 
 @job_kind("diagnosis")

@@ -30,7 +30,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 __all__ = [
     "Base", "utcnow", "User", "AuthSession", "ApiToken", "LoginFailure", "AuditEvent",
     "Bicycle", "BicycleRevision", "Design", "DesignRevision", "GainTable", "Device", "Push",
-    "Trial", "TrialReview", "Analysis", "DiagnosisRun", "Job", "ROLES",
+    "Trial", "TrialReview", "Analysis", "DiagnosisRun", "Job", "ROLES", "TrialWindows",
 ]
 
 #: roles, most to least privileged
@@ -303,5 +303,22 @@ class DiagnosisRun(Base):
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
     job: Mapped[Job | None] = relationship(lazy="joined")
     design_revision: Mapped[DesignRevision | None] = relationship(lazy="joined")
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
+
+
+class TrialWindows(Base):
+    """A person's adjusted analysis windows of a trial: immutable rows, the newest one wins.
+
+    ``windows`` is ``[[start, stop], ...]`` (rows) or ``None`` (back to the detected windows);
+    ``originals`` the detected windows at the time, as ``Window.as_dict()``.
+    """
+
+    __tablename__ = "trial_windows"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id"), index=True)
+    windows: Mapped[Any] = mapped_column(JSON, nullable=True)
+    originals: Mapped[list[Any]] = mapped_column(default=list)
+    comment: Mapped[str] = mapped_column(Text, default="")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))

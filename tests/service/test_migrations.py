@@ -48,7 +48,7 @@ def test_up_and_down_preserve_data(db_url: str) -> None:
           "INSERT INTO bicycle_revisions (id, bicycle_id, version, document, message, created_at, created_by) "
           "VALUES (1, 1, 1, '{\"name\": \"b\", \"parameters\": {\"w\": 1.02}}', 'm', '2026-01-01 00:00:00+00', 1)",
           "INSERT INTO devices (id, name, serial_url, notes, retired, created_at) VALUES (1, 'sbw', 'loop://', '', false, '2026-01-01 00:00:00+00')")
-    upgrade(db_url, "head")
+    upgrade(db_url, "0002")
     assert current_revision(db_url) == "0002"
     assert _rows(db_url, "SELECT id, name, serial_url, version FROM devices") == [(1, "sbw", "loop://", 1)]
     assert _rows(db_url, "SELECT version, message FROM bicycle_revisions") == [(1, "m")]

@@ -6,3 +6,5 @@ ROUTERS = [auth.router, users.router, bicycles.router, designs.router, gain_tabl
            trials.router, jobs.router]
 from refbike.service.routers import plots  # noqa: E402  (the numbers behind the browser UI's plots)
 ROUTERS.append(plots.router)
+from refbike.service.routers import windows  # noqa: E402  (adjusted analysis windows kept per trial)
+ROUTERS.append(windows.router)

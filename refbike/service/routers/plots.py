@@ -226,16 +226,11 @@ def _parse_windows(text: str | None, n_rows: int) -> list[tuple[int, int]] | Non
 
 def _analysis(trial: Trial, rec: Any, windows: list[tuple[int, int]] | None, method: str) -> Any:
     from refbike.trials.analysis import analyse_recording
-    from refbike.trials.segmentation import segment_recording
-    from refbike.trials.windows import Window, override_window
 
     def make() -> Any:
-        wins = None
-        if windows is not None:
-            auto = list(segment_recording(rec))
-            kind = rec.metadata.kind
-            wins = [(auto[i] if (auto[i].start, auto[i].stop) == (a, b) else override_window(auto[i], a, b)) if i < len(auto)
-                    else Window(a, b, kind, source="manual", note="drawn by hand") for i, (a, b) in enumerate(windows)]
+        from refbike.service.routers.windows import build_windows
+
+        wins = build_windows(rec, windows) if windows is not None else None
         return analyse_recording(rec, wins, method=method, file=trial.filename)
 
     key = ("analysis", trial.sha256, trial.kind, trial.controller, trial.speed_mps, trial.frequency_hz, tuple(windows or ()), method)
@@ -281,6 +276,11 @@ def trial_series(trial_id: IdPath, _: Reader, db: SessionDep,
     trial = _trial(db, trial_id)
     rec = _recording(trial)
     chosen = _parse_windows(windows, rec.n_rows)
+    from refbike.service.routers.windows import stored_windows, windows_out
+
+    stored = stored_windows(db, trial_id)
+    if chosen is None and stored is not None and stored.windows is not None:  # the windows a person kept win
+        chosen = [(int(a), int(b)) for a, b in stored.windows if 0 <= int(a) < int(b) <= rec.n_rows] or None
     try:
         result = _analysis(trial, rec, chosen, method)
     except ValueError as exc:
@@ -292,7 +292,9 @@ def trial_series(trial_id: IdPath, _: Reader, db: SessionDep,
             "speed_mps": trial.speed_mps, "frequency_hz": trial.frequency_hz, "sample_rate_hz": rec.sample_rate_hz,
             "t": t.tolist(), "series": {n: rec[n].tolist() for n in SERIES if n in rec},
             "windows": [w.as_dict() for w in result.windows], "analysis": _plain(doc),
-            "fitted": _fitted(rec, trial.kind, entries, trial.frequency_hz)}
+            "fitted": _fitted(rec, trial.kind, entries, trial.frequency_hz),
+            "stored_windows": _plain(windows_out(db, stored)) if stored is not None else None,
+            "windows_from": "query" if windows else ("stored" if stored is not None and stored.windows is not None else "detected")}
 
 
 def _plain(value: Any) -> Any:
