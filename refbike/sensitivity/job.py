@@ -54,6 +54,8 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "batch_size": 2000,
     "scheduler": None,
     "n_workers": 2,
+    #: what the study is of, echoed in ``setup`` for the pages (e.g. ``{"id", "version", "name"}`` of a design)
+    "design": None,
 }
 
 
@@ -149,6 +151,7 @@ def run_sensitivity_job(
             "bode_speed": problem.bode_speed,
             "frequencies_hz": problem.frequencies_hz.tolist(),
             "metrics": {m: u for m, u in METRICS},
+            "design": opts["design"],
         },
         "oat": None,
         "sobol": None,
