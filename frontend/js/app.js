@@ -12,6 +12,7 @@ const PAGES = {
   trial: () => import("./pages/trial.js"),
   review: () => import("./pages/review.js"),
   diagnosis: () => import("./pages/diagnosis.js"),
+  sensitivity: () => import("./pages/sensitivity.js"),
 };
 const NAV_OF = { bicycle: "bicycles", trial: "trials" };
 
