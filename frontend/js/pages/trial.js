@@ -23,7 +23,7 @@ export async function render(root, query) {
     h("div", { class: "panel" }, h("h2", {}, "Review"), reviewBox));
 
   let data = null;
-  let windows = null; // [[start, stop], ...] rows, null = automatic
+  let windows = null; // [[start, stop], ...] rows shown but not kept (a role that may not store them); null = kept or detected
 
   async function load() {
     status.replaceChildren(h("span", { class: "muted" }, "analysing…"));
@@ -35,6 +35,21 @@ export async function render(root, query) {
     await draw();
     root.dataset.ready = "trial";
     root.dataset.windows = JSON.stringify(data.windows.map((w) => [w.start, w.stop]));
+    root.dataset.windowsFrom = data.windows_from || "";
+  }
+
+  // Keep a person's windows (a new stored row; null: back to detected), then refit from what is stored.
+  async function keep(next, why) {
+    try {
+      await api(`/trials/${id}/windows`, { method: "PUT", body: { windows: next, comment: why || "" } });
+      windows = null;
+      toast(next ? "windows kept: refitting" : "back to the detected windows");
+    } catch (err) {
+      if (err.status !== 403 || !next) { status.replaceChildren(errorBox(err)); await draw(); return; }
+      windows = next; // may not store them: refit for this view only
+      toast("refitting (not kept: your role may not store windows)");
+    }
+    await load();
   }
 
   async function draw() {
@@ -48,29 +63,86 @@ export async function render(root, query) {
         showlegend: false, meta: { fitted: c.signal, window: c.window }, hovertemplate: `fit ${c.signal}<br>t %{x:.2f} s<br>%{y:.4f}<extra></extra>` });
     }
     const dt = 1 / data.sample_rate_hz;
-    const shapes = data.windows.map((w) => ({ type: "rect", editable: true, xref: "x", yref: "paper", x0: w.start * dt, x1: w.stop * dt, y0: 0, y1: 1,
+    const shapes = data.windows.map((w) => ({ type: "rect", xref: "x", yref: "paper", x0: w.start * dt, x1: w.stop * dt, y0: 0, y1: 1,
       fillcolor: w.source === "manual" ? "rgba(179,38,30,0.12)" : "rgba(11,92,173,0.12)", line: { width: 1, color: w.source === "manual" ? "#b3261e" : "#0b5cad" } }));
     const n = sig.length, gap = 0.03, hgt = (1 - gap * (n - 1)) / n;
     const layout = { height: 160 * n + 80, shapes, showlegend: false, margin: { l: 70, r: 20, t: 20, b: 44 },
       xaxis: { title: { text: "time (s)" }, anchor: `y${n > 1 ? n : ""}` } };
     sig.forEach(([, label], i) => { layout[i ? `yaxis${i + 1}` : "yaxis"] = { title: { text: label.replace(/ \(/, "<br>("), font: { size: 11 } }, domain: [1 - (i + 1) * hgt - i * gap, 1 - i * gap - i * hgt], fixedrange: true }; });
     for (let i = 1; i < n; i++) layout[`yaxis${i + 1}`].anchor = "x";
-    await plot(ts, traces, layout, { edits: { shapePosition: true } });
+    await plot(ts, traces, layout);
     drawWindows();
     drawFits();
   }
 
+  // Drag a window's edge (resize) or body (move) on the plot: pixels -> time through the plot's x axis,
+  // the shape follows the mouse, and on release the windows are kept and refitted.
   function hookDrag() {
-    ts.on?.("plotly_relayout", (ev) => {
-      const moved = Object.keys(ev).filter((k) => /^shapes\[\d+\]\.x[01]$/.test(k));
-      if (!moved.length) return;
-      const dt = 1 / data.sample_rate_hz;
-      const next = ts.layout.shapes.map((s) => [Math.max(0, Math.round(Math.min(s.x0, s.x1) / dt)), Math.min(data.t.length, Math.round(Math.max(s.x0, s.x1) / dt))]);
-      // a click without movement also reports the shapes: refit only when a window really moved
-      if (next.every(([a, b], i) => data.windows[i] && data.windows[i].start === a && data.windows[i].stop === b)) return;
-      windows = next;
-      toast("window moved: refitting");
-      load();
+    const EDGE = 6; // px either side of an edge that grabs it
+    let drag = null, frame = 0;
+    const geom = (ev) => {
+      const fl = ts._fullLayout, svg = ts.querySelector(".main-svg");
+      if (!fl || !fl.xaxis || !svg || !data) return null;
+      const r = svg.getBoundingClientRect(), xa = fl.xaxis, sz = fl._size;
+      return { xa, px: ev.clientX - r.left - xa._offset, py: ev.clientY - r.top, inside: ev.clientY - r.top >= sz.t && ev.clientY - r.top <= sz.t + sz.h
+        && ev.clientX - r.left >= xa._offset - EDGE && ev.clientX - r.left <= xa._offset + xa._length + EDGE };
+    };
+    const hit = (g) => {
+      if (!g || !g.inside) return null;
+      const shapes = ts.layout.shapes || [];
+      let best = null;
+      shapes.forEach((s, i) => {
+        for (const k of ["x0", "x1"]) {
+          const d = Math.abs(g.xa.l2p(s[k]) - g.px);
+          if (d <= EDGE && (!best || d < best.d)) best = { i, part: k, d };
+        }
+      });
+      if (best) return best;
+      const i = shapes.findIndex((s) => g.px > g.xa.l2p(Math.min(s.x0, s.x1)) && g.px < g.xa.l2p(Math.max(s.x0, s.x1)));
+      return i >= 0 ? { i, part: "body" } : null;
+    };
+    const cursor = (c) => { const el = ts.querySelector(".nsewdrag"); if (el) el.style.cursor = c; };
+    const span = () => { const dt = 1 / data.sample_rate_hz; return { dt, tmax: data.t.length * dt, min: 10 * dt }; };
+    function place(g) {
+      const { tmax, min } = span();
+      const d = g.xa.p2l(g.px) - g.xa.p2l(drag.startPx);
+      let x0 = drag.x0, x1 = drag.x1;
+      if (drag.part === "body") { const w = x1 - x0; x0 = Math.min(Math.max(0, x0 + d), tmax - w); x1 = x0 + w; }
+      else if (drag.part === "x0") x0 = Math.min(Math.max(0, x0 + d), x1 - min);
+      else x1 = Math.max(Math.min(tmax, x1 + d), x0 + min);
+      drag.now = [x0, x1];
+      if (!frame) frame = requestAnimationFrame(() => { frame = 0; if (drag) Plotly.relayout(ts, { [`shapes[${drag.i}].x0`]: drag.now[0], [`shapes[${drag.i}].x1`]: drag.now[1] }); });
+    }
+    function move(ev) { if (drag) { ev.preventDefault(); place(geom(ev)); } }
+    async function up(ev) {
+      window.removeEventListener("mousemove", move, true);
+      window.removeEventListener("mouseup", up, true);
+      if (!drag) return;
+      place(geom(ev));
+      const d = drag; drag = null;
+      if (frame) { cancelAnimationFrame(frame); frame = 0; }
+      await Plotly.relayout(ts, { [`shapes[${d.i}].x0`]: d.now[0], [`shapes[${d.i}].x1`]: d.now[1] });
+      const { dt } = span();
+      const next = data.windows.map((w, i) => (i === d.i ? [Math.max(0, Math.round(d.now[0] / dt)), Math.min(data.t.length, Math.round(d.now[1] / dt))] : [w.start, w.stop]));
+      // a click without movement: nothing to refit
+      if (next.every(([a, b], i) => data.windows[i].start === a && data.windows[i].stop === b)) return;
+      await keep(next, `window ${d.i + 1} dragged on the plot`);
+    }
+    ts.addEventListener("mousedown", (ev) => {
+      if (ev.button !== 0 || drag) return;
+      const g = geom(ev), on = hit(g);
+      if (!on) return;
+      ev.preventDefault();
+      ev.stopPropagation(); // not a zoom box: plotly never sees this press
+      const s = ts.layout.shapes[on.i];
+      drag = { ...on, startPx: g.px, x0: Math.min(s.x0, s.x1), x1: Math.max(s.x0, s.x1), now: [Math.min(s.x0, s.x1), Math.max(s.x0, s.x1)] };
+      window.addEventListener("mousemove", move, true);
+      window.addEventListener("mouseup", up, true);
+    }, true);
+    ts.addEventListener("mousemove", (ev) => {
+      if (drag) return;
+      const on = hit(geom(ev));
+      cursor(on ? (on.part === "body" ? "grab" : "ew-resize") : "");
     });
   }
 
@@ -78,7 +150,8 @@ export async function render(root, query) {
     const rows = data.windows.map((w, i) => ({ ...w, i }));
     const inputs = [];
     winBox.replaceChildren(
-      h("p", { class: "muted" }, "Drag a shaded window on the plot (or its edges), or type its rows here; blue: detected, red: adjusted by hand."),
+      h("p", { class: "muted" }, "Drag a shaded window on the plot (or its edges), or type its rows here; blue: detected, red: adjusted by hand. Adjusted windows are kept for everyone."),
+      kept(),
       table([
         { label: "#", render: (w) => w.i + 1, num: true },
         { label: "Start row", render: (w) => { const el = h("input", { type: "number", class: "num", id: `win-${w.i}-start`, value: w.start, min: 0, "aria-label": `window ${w.i + 1} start row` }); inputs.push([el, null]); return el; } },
@@ -87,8 +160,17 @@ export async function render(root, query) {
         { label: "Why", render: (w) => h("span", { class: "muted" }, w.note || "") },
       ], rows),
       h("div", { class: "row" },
-        h("button", { type: "button", id: "apply-windows", onclick: () => { windows = inputs.map(([a, b]) => [Number(a.value), Number(b.value)]); load(); } }, "Refit with these windows"),
-        h("button", { type: "button", class: "secondary", onclick: () => { windows = null; load(); } }, "Back to detected windows")));
+        h("button", { type: "button", id: "apply-windows", onclick: () => keep(inputs.map(([a, b]) => [Number(a.value), Number(b.value)]), "rows typed") }, "Refit with these windows"),
+        h("button", { type: "button", class: "secondary", id: "detected-windows", onclick: () => keep(null, "back to detected") }, "Back to detected windows")));
+  }
+
+  function kept() {
+    const s = data.stored_windows;
+    if (windows) return h("p", { class: "muted", id: "windows-kept" }, "These windows are shown only to you (not kept).");
+    if (!s) return h("p", { class: "muted", id: "windows-kept" }, "Detected windows (nobody has adjusted them).");
+    const who = s.created_by_name || "someone", when = new Date(s.created_at).toLocaleString();
+    return h("p", { id: "windows-kept" }, s.windows ? `Windows kept by ${who} on ${when}` : `Set back to the detected windows by ${who} on ${when}`,
+      s.comment ? ` (${s.comment})` : "", ".");
   }
 
   function drawFits() {
@@ -123,7 +205,7 @@ export async function render(root, query) {
         h("button", { type: "button", class: "secondary", onclick: () => send("needs_work") }, "Needs work"), h("button", { type: "button", class: "danger", onclick: () => send("rejected") }, "Reject")));
   }
 
-  await load();
   hookDrag();
+  await load();
   await drawReviews();
 }
