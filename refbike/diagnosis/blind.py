@@ -68,8 +68,13 @@ class BlindResult:
         return self.named and self.magnitude_error <= 0.15 and self.verdict != "no_significant_mismatch"
 
 
-def _relative_error(truth: Mapping[str, float], found: Mapping[str, float], name: str) -> float:
-    """Largest relative error of the effect's size (distance from neutral) over its parameters."""
+def _relative_error(truth: Mapping[str, float], found: Mapping[str, float], name: str,
+                    nominal: ParameterSet | None = None) -> float:
+    """Largest relative error of the effect's size (its distance from neutral) over its parameters.
+
+    For a parameter error the size is the deviation from the nominal value, so finding IBzz = 2.6
+    when the truth is 2.65 and the lab believed 1.94 is a 7 % error, not 2 %.
+    """
     neutral = {"k": 1.0, "s": 1.0, "slope": 1.0}
     errs = []
     for key, value in truth.items():
@@ -81,7 +86,7 @@ def _relative_error(truth: Mapping[str, float], found: Mapping[str, float], name
             t = truth["slope"] * v + truth["offset"] - v
             f = found["slope"] * v + found["offset"] - v
             return float(np.max(np.abs(f - t)) / np.max(np.abs(t)))
-        base = neutral.get(key, 0.0) if name != "parameter_error" else 0.0
+        base = neutral.get(key, 0.0) if name != "parameter_error" else (nominal[key] if nominal is not None else 0.0)
         errs.append(abs(found[key] - value) / abs(value - base))
     return float(max(errs)) if errs else 0.0
 
@@ -96,5 +101,5 @@ def blind_case(name: str, seed: int, nominal: ParameterSet, folder: str | Path |
     top = report["ranking"][0]["effects"] if report["ranking"] else []
     truth_params = effects[0].parameters if effects else {}
     match = next((e for e in top if e["effect"] == name and (name != "parameter_error" or set(e["parameters"]) == set(truth_params))), None)
-    error = _relative_error(truth_params, match["parameters"], name) if match else float("inf")
+    error = _relative_error(truth_params, match["parameters"], name, nominal) if match else float("inf")
     return BlindResult(name, truth_params, report["verdict"], top, match is not None, error if effects else 0.0)
