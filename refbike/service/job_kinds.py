@@ -226,3 +226,5 @@ def diagnosis(ctx: JobContext) -> Any:
         except Cancelled:
             raise JobCancelled() from None
     return plain(report)
+
+from refbike.service import recording as _recording_kind  # noqa: E402,F401  (registers the ``record`` kind)

@@ -35,6 +35,15 @@ def _fresh_job(env: Env, w: dict[str, Any], role: str) -> int:
     return r.json()["id"]
 
 
+RECORD = {"admin", "designer", "reviewer"}
+_RECORDING = {"kind": "impulse", "controller": "sil", "speed_mps": 4.0, "duration_s": 2.0}
+
+
+def _fresh_recording(env: Env, w: dict[str, Any], role: str) -> int:
+    maker = role if role in RECORD else "designer"
+    return env.client.post(f"/api/devices/{w['device']}/recordings", json=_RECORDING, headers=env.h(maker)).json()["id"]
+
+
 def _own_token(env: Env, w: dict[str, Any], role: str) -> int:
     return env.client.post("/api/auth/tokens", json={"name": "x"}, headers=env.h(role)).json()["id"]
 
@@ -86,6 +95,9 @@ ROUTES: list[tuple[str, str, set[str], Req | None]] = [
     ("GET", "/api/devices/{device_id}/pushes", ALL, None),
     ("GET", "/api/pushes", ALL, None),
     ("GET", "/api/pushes/{push_id}", ALL, None),
+    ("POST", "/api/devices/{device_id}/recordings", RECORD, lambda e, w, r: {"json": _RECORDING}),
+    # the creator of a recording or an admin: a fresh one per role (the viewer's is the designer's)
+    ("POST", "/api/recordings/{job_id}/stop", RECORD, lambda e, w, r: {"path": {"job_id": _fresh_recording(e, w, r)}}),
     ("GET", "/api/trials", ALL, None),
     ("POST", "/api/trials", TRIALS, lambda e, w, r: {"files": {"file": ("x.log", teensy_log(next(_counter) + 1))}}),
     ("GET", "/api/trials/{trial_id}", ALL, None),

@@ -8,3 +8,5 @@ from refbike.service.routers import plots  # noqa: E402  (the numbers behind the
 ROUTERS.append(plots.router)
 from refbike.service.routers import windows  # noqa: E402  (adjusted analysis windows kept per trial)
 ROUTERS.append(windows.router)
+from refbike.service.routers import recordings  # noqa: E402  (trial recordings from a device)
+ROUTERS.append(recordings.router)
