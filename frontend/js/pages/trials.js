@@ -1,5 +1,5 @@
 // Trials: upload with a progress bar and precise errors, and the list.
-import { api, upload } from "../api.js";
+import { api, upload, waitForJob } from "../api.js";
 import { h, field, table, errorBox, toast, fmt } from "../ui.js";
 
 export const title = "Trials";
@@ -19,7 +19,7 @@ export async function render(root, query, { go }) {
     h("div", { class: "row" }, field("Files", file), field("Kind", kind), field("Controller", controller), field("Speed (m/s)", speed), field("Frequency (Hz)", freq)),
     h("div", { class: "row" }, h("button", { type: "submit", id: "upload-submit" }, "Upload"), bar, pct), msg);
   const list = h("div", { class: "panel", id: "trial-list" });
-  root.append(h("h1", {}, "Trials"), form, list);
+  root.append(h("h1", {}, "Trials"), form, recordPanel(await api("/devices"), () => refresh()), list);
 
   async function refresh() {
     const trials = await api("/trials");
@@ -63,4 +63,68 @@ export async function render(root, query, { go }) {
   });
   await refresh();
   root.dataset.ready = "trials";
+}
+
+// Record a trial from a bike: the server's `record` job streams telemetry into a Teensy log and stores it as a trial.
+function recordPanel(devices, refresh) {
+  const live = devices.filter((d) => !d.retired);
+  const dev = h("select", { id: "rec-device" }, live.map((d) => h("option", { value: d.id }, `${d.name} (${d.serial_url})`)));
+  const kind = h("select", { id: "rec-kind" }, h("option", { value: "impulse" }, "impulse"), h("option", { value: "sine" }, "sine"));
+  const controller = h("select", { id: "rec-controller" }, h("option", { value: "sil" }, "off (SIL only)"), h("option", { value: "mm" }, "on (model matching)"));
+  const speed = h("input", { type: "number", id: "rec-speed", step: "any", min: "0", value: "4", required: true });
+  const freq = h("input", { type: "number", id: "rec-frequency", step: "any", min: "0", placeholder: "sine trials" });
+  const duration = h("input", { type: "number", id: "rec-duration", step: "any", min: "0", value: "20", placeholder: "until stopped" });
+  const perturb = h("select", { id: "rec-perturbation" }, h("option", { value: "auto" }, "as the trial kind (simulated bike)"),
+    h("option", { value: "none" }, "none (a person perturbs the bike)"));
+  const amplitude = h("input", { type: "number", id: "rec-amplitude", step: "any", min: "0", placeholder: "default" });
+  const start = h("button", { type: "submit", id: "rec-start", disabled: !live.length }, "Start recording");
+  const stop = h("button", { type: "button", id: "rec-stop", class: "secondary", disabled: true }, "Stop and store");
+  const bar = h("progress", { id: "rec-progress", max: "100", value: "0", "aria-label": "recording progress" });
+  const status = h("span", { id: "rec-status", "aria-live": "polite" });
+  const out = h("div", { id: "rec-result", "aria-live": "polite" });
+  const form = h("form", { class: "panel", "aria-labelledby": "record-title" },
+    h("h2", { id: "record-title" }, "Record a trial"),
+    h("p", { class: "muted" }, live.length ? "Streams the bike's telemetry (framed, or the plain CSV stream for devices whose notes say legacy-csv) into a Teensy log; the trial is stored only when the recording is complete. Leave the duration empty to record until you stop."
+      : "No device registered: register one on the gain-tables page."),
+    h("div", { class: "row" }, field("Device", dev), field("Kind", kind), field("Controller", controller), field("Speed (m/s)", speed), field("Frequency (Hz)", freq)),
+    h("div", { class: "row" }, field("Duration (s)", duration), field("Perturbation", perturb), field("Amplitude (N m)", amplitude)),
+    h("div", { class: "row" }, start, stop, bar, status), out);
+  let jobId = null;
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    out.replaceChildren();
+    const body = { kind: kind.value, controller: controller.value, speed_mps: Number(speed.value) };
+    if (freq.value) body.frequency_hz = Number(freq.value);
+    if (duration.value) body.duration_s = Number(duration.value);
+    if (perturb.value !== "none") body.perturbation = { kind: kind.value, ...(amplitude.value ? { amplitude: Number(amplitude.value) } : {}) };
+    start.disabled = true; bar.value = 0; status.textContent = "queued";
+    try {
+      const job = await api(`/devices/${dev.value}/recordings`, { method: "POST", body });
+      jobId = job.id; stop.disabled = false;
+      const final = await waitForJob(job.id, (j) => {
+        const secs = j.result?.seconds_recorded;
+        bar.value = Math.round(100 * j.progress);
+        if (!duration.value) bar.removeAttribute("value");  // no end known: an indeterminate bar
+        status.textContent = secs != null && j.status === "running" ? `recording: ${fmt(secs, 3)} s, ${j.result.rows} rows` : `${j.status}${j.message ? ": " + j.message : ""}`;
+      }, { interval: 500 });
+      bar.value = final.status === "succeeded" ? 100 : 0;
+      if (final.status === "succeeded") {
+        const r = final.result;
+        status.textContent = `stored: ${fmt(r.seconds_recorded, 3)} s, ${r.rows} rows`;
+        out.replaceChildren(h("p", { class: "ok" }, "Stored as ", h("a", { href: `#/trial?id=${r.trial_id}`, id: "rec-trial-link" }, `trial ${r.trial_id} (${r.filename})`),
+          r.notes?.length ? ` — ${r.notes.join("; ")}` : ""));
+        toast(`recorded trial ${r.trial_id}`);
+        await refresh();
+      } else {
+        out.replaceChildren(errorBox(final.error?.detail || final.message || final.status));
+      }
+    } catch (err) { out.replaceChildren(errorBox(err)); status.textContent = ""; }
+    start.disabled = false; stop.disabled = true; jobId = null;
+  });
+  stop.addEventListener("click", async () => {
+    if (jobId == null) return;
+    stop.disabled = true; status.textContent = "stopping…";
+    try { await api(`/recordings/${jobId}/stop`, { method: "POST" }); } catch (err) { out.replaceChildren(errorBox(err)); }
+  });
+  return form;
 }

@@ -1,0 +1,57 @@
+"""Recording a trial from the simulated bike on the trials page: start, progress, stop, the stored trial."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import login, shot, wait_ready
+
+pytestmark = pytest.mark.browser
+
+
+def _csrf(pg):
+    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
+
+
+def test_record_a_trial_from_the_page(page, server):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}", "--baud", "0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        login(page, server)
+        name = f"ui-simbike-{port}"
+        r = page.request.post("/api/devices", headers={"X-CSRF-Token": _csrf(page)},
+                              data={"name": name, "serial_url": f"socket://127.0.0.1:{port}"})
+        assert r.status == 201, r.text()
+        page.goto("/#/trials")
+        wait_ready(page, "trials")
+        page.select_option("#rec-device", label=f"{name} (socket://127.0.0.1:{port})")
+        page.fill("#rec-speed", "4")
+        page.fill("#rec-duration", "")  # until stopped
+        page.click("#rec-start")
+        page.wait_for_function("() => /recording: [0-9.]+ s/.test(document.getElementById('rec-status').textContent)"
+                               " && parseFloat(document.getElementById('rec-status').textContent.split(': ')[1]) >= 2", timeout=30000)
+        page.click("#rec-stop")
+        link = page.locator("#rec-trial-link")
+        link.wait_for(timeout=30000)
+        shot(page, "trials-recorded")
+        assert "eigen_normal_sil6.5n2_14.4kph.log" in link.text_content()
+        link.click()
+        wait_ready(page, "trial")
+    finally:
+        bike.terminate()
+        bike.wait(10)
