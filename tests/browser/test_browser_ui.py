@@ -206,7 +206,9 @@ def test_gain_tables_devices_and_diagnosis_pages(page, server):
     page.get_by_label("Device name").fill("bench loop")
     page.get_by_label("Serial URL").fill("loop://")
     page.get_by_role("button", name="Register device").click()
-    page.wait_for_selector('#push-device option', state='attached')
+    # the demo also registers the simulated bike: wait for the new device and choose it
+    page.wait_for_selector('#push-device option:has-text("bench loop")', state='attached')
+    page.locator("#push-device").select_option(label="bench loop (loop://)")
     page.get_by_role("button", name="Push to bike…").click()
     page.locator("dialog p", has_text="goes to bench loop").wait_for()
     page.locator("#push-confirm-name").fill("bench loop")
