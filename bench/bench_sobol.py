@@ -12,6 +12,7 @@ average is printed when it exceeds the CPU count.
 from __future__ import annotations
 
 import functools
+import importlib
 import os
 import sys
 import time
@@ -23,7 +24,7 @@ from refbike.dynamics.controllers import SilController
 from refbike.dynamics.parameters import load_parameter_set
 from refbike.sensitivity.metrics import evaluate, problem_from_values
 from refbike.sensitivity.runner import evaluate_in_batches, open_client
-from refbike.sensitivity.sobol import salib_problem, sobol_indices, sobol_samples
+from refbike.sensitivity.sobol import salib_problem, sobol_indices_on, sobol_samples
 
 PLANT = Path(__file__).resolve().parents[2] / "shared" / "data" / "sbw-thesis-2024" / "plant.json"
 DEPENDENT = ["IRyy", "IBxx", "IBxz", "IFyy", "zB"]
@@ -34,8 +35,7 @@ BATCHES = 16
 def study(client, fn, salib, X) -> float:
     t0 = time.perf_counter()
     Y = evaluate_in_batches(fn, X, client, batch_size=-(-X.shape[0] // BATCHES))
-    for j in range(Y.shape[1]):
-        sobol_indices(salib, Y[:, j], num_resamples=100, seed=0)
+    sobol_indices_on(client, salib, Y, num_resamples=100, seed=0)  # as the job does: one task per metric
     return time.perf_counter() - t0
 
 
@@ -53,6 +53,7 @@ def main() -> None:
         with open_client(address=None, n_workers=workers) as client:
             client.wait_for_workers(workers, timeout=60)
             evaluate_in_batches(fn, X[: 4 * workers], client, batch_size=4)  # import refbike on every worker
+            client.run(importlib.import_module, "SALib.analyze.sobol")  # and SALib's estimators
             times = [study(client, fn, salib, X) for _ in range(REPEATS)]
         best[workers] = min(times)
         print(f"{workers} worker{'s' if workers > 1 else ' '}: best {best[workers]:.2f} s  (runs: {', '.join(f'{t:.2f}' for t in times)})")

@@ -28,8 +28,8 @@ from refbike.sensitivity.metrics import (
 )
 from refbike.sensitivity.oat import oat_design, oat_result, ranking
 from refbike.sensitivity.precision import precision_table, within_tolerance
-from refbike.sensitivity.runner import SCHEDULER_ENV, Cancelled, Progress, evaluate_in_batches, open_client
-from refbike.sensitivity.sobol import base_rows, salib_problem, sobol_indices, sobol_samples
+from refbike.sensitivity.runner import SCHEDULER_ENV, Cancelled, Progress, StudyCancelled, evaluate_in_batches, open_client
+from refbike.sensitivity.sobol import base_rows, salib_problem, sobol_indices_on, sobol_samples
 
 __all__ = ["DEFAULT_OPTIONS", "SensitivityOptionError", "run_sensitivity_job"]
 
@@ -180,18 +180,17 @@ def run_sensitivity_job(
             t0 = time.perf_counter()
             Y = evaluate_in_batches(fn, X_sobol, client, opts["batch_size"], progress, cancelled, (split, 0.95), "Sobol samples")
             timing["sobol_samples"] = time.perf_counter() - t0
-    if X_sobol is not None:
-        progress(0.95, "Sobol indices (bootstrap)")
-        t0 = time.perf_counter()
-        sob: dict[str, Any] = {"n_base": opts["sobol_n"], "n_samples": int(n_sobol), "seed": opts["seed"]}
-        for j, metric in enumerate(metric_names):
-            try:
-                sob[metric] = sobol_indices(salib, Y[:, j], opts["num_resamples"], float(opts["conf_level"]), opts["seed"]).to_dict()
-            except ValueError as exc:
-                sob[metric] = {"error": str(exc)}
-        sob["distribution"] = within_tolerance(Y[base_rows(n_sobol, len(names))], opts["tolerance"], metric_names)
-        result["sobol"] = sob
-        timing["sobol_indices"] = time.perf_counter() - t0
+            progress(0.95, "Sobol indices (bootstrap)")
+            if cancelled():
+                raise StudyCancelled()
+            t0 = time.perf_counter()
+            sob: dict[str, Any] = {"n_base": opts["sobol_n"], "n_samples": int(n_sobol), "seed": opts["seed"]}
+            # one task per metric: the two bootstraps run side by side on the workers
+            indices = sobol_indices_on(client, salib, Y, opts["num_resamples"], float(opts["conf_level"]), opts["seed"])
+            sob.update(zip(metric_names, indices))
+            sob["distribution"] = within_tolerance(Y[base_rows(n_sobol, len(names))], opts["tolerance"], metric_names)
+            result["sobol"] = sob
+            timing["sobol_indices"] = time.perf_counter() - t0
     timing["total"] = time.perf_counter() - t_start
     result["timing_s"] = timing
     progress(1.0, "done")

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from refbike.dynamics.parameters import ParameterSet
 
-__all__ = ["SobolIndices", "salib_problem", "sobol_samples", "sobol_indices", "base_rows"]
+__all__ = ["SobolIndices", "salib_problem", "sobol_samples", "sobol_indices", "sobol_indices_dict", "sobol_indices_on", "base_rows"]
 
 
 def salib_problem(params: ParameterSet, names: Sequence[str] | None = None) -> dict[str, Any]:
@@ -166,3 +166,37 @@ def sobol_indices(
         conf_level=float(conf_level),
         variance=float(np.var(Y[base_rows(Y.size, problem["num_vars"])])),
     )
+
+
+def sobol_indices_dict(
+    problem: dict[str, Any],
+    Y: NDArray[np.float64],
+    num_resamples: int = 200,
+    conf_level: float = 0.95,
+    seed: int | None = 0,
+) -> dict[str, Any]:
+    """:func:`sobol_indices` as its JSON-able dict, or ``{"error": message}`` when it cannot be had."""
+    try:
+        return sobol_indices(problem, Y, num_resamples, conf_level, seed).to_dict()
+    except ValueError as exc:
+        return {"error": str(exc)}
+
+
+def sobol_indices_on(
+    client: Any,
+    problem: dict[str, Any],
+    Y: NDArray[np.float64],
+    num_resamples: int = 200,
+    conf_level: float = 0.95,
+    seed: int | None = 0,
+) -> list[dict[str, Any]]:
+    """:func:`sobol_indices_dict` of every column of ``Y`` (S, m), one Dask task per column.
+
+    The bootstrap of each output runs on a worker, so with two outputs and two workers the
+    estimators run side by side instead of one after the other in the calling process (they
+    were the serial part of a study, which limits the speed-up from a second worker).
+    """
+    Y = np.asarray(Y, dtype=float).reshape(Y.shape[0], -1)
+    futures = [client.submit(sobol_indices_dict, problem, np.ascontiguousarray(Y[:, j]), num_resamples, conf_level, seed, pure=False)
+               for j in range(Y.shape[1])]
+    return client.gather(futures)
