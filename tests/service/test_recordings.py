@@ -15,13 +15,11 @@ from refbike.service.jobs import run_one
 from svc_support import Env
 
 
-@pytest.fixture
-def simbike() -> Iterator[str]:
-    """The simulated bike on a free port (unpaced); stopped by the fixture."""
+def _start_bike(*extra: str) -> Iterator[str]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}", "--baud", "0"],
+    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}", "--baud", "0", *extra],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 20
@@ -35,6 +33,18 @@ def simbike() -> Iterator[str]:
     finally:
         bike.terminate()
         bike.wait(10)
+
+
+@pytest.fixture
+def simbike() -> Iterator[str]:
+    """The simulated bike on a free port (unpaced); stopped by the fixture."""
+    yield from _start_bike()
+
+
+@pytest.fixture
+def csv_simbike() -> Iterator[str]:
+    """The simulated bike emulating the existing firmware (plain CSV stream, pushes every 4 s)."""
+    yield from _start_bike("--csv", "--impulse-every", "4", "--impulse-amplitude", "40")
 
 
 def _device(env: Env, url: str) -> int:
@@ -105,6 +115,42 @@ def test_stop_ends_a_recording_and_stores_it(env: Env, simbike: str) -> None:
     trial = c.get(f"/api/trials/{job['result']['trial_id']}", headers=h).json()
     assert trial["controller"] == "sil" and trial["filename"] == "eigen_normal_sil6.5n2_10.8kph.log"
     assert c.post(f"/api/recordings/{job_id}/stop", headers=h).status_code == 409
+
+
+def test_record_the_legacy_csv_stream(env: Env, csv_simbike: str) -> None:
+    c, h = env.client, env.h("reviewer")
+    r = c.post("/api/devices", json={"name": "old firmware", "serial_url": csv_simbike, "notes": "Teensy, legacy-csv stream"},
+               headers=env.h("designer"))
+    dev = r.json()["id"]
+    job_id = c.post(f"/api/devices/{dev}/recordings", json={"kind": "impulse", "controller": "mm", "speed_mps": 4.0, "duration_s": 3,
+                                                           "perturbation": {"kind": "impulse"}}, headers=h).json()["id"]
+    run_one(env.sessions())
+    job = c.get(f"/api/jobs/{job_id}", headers=h).json()
+    assert job["status"] == "succeeded", job
+    res = job["result"]
+    assert res["source"] == "csv" and res["rows"] >= 200 and res["perturbations_sent"] == 0 and res["notes"], res
+    trial = c.get(f"/api/trials/{res['trial_id']}", headers=h).json()
+    assert trial["controller"] == "mm" and trial["meta"]["columns"][0] == "sil_command" and len(trial["meta"]["columns"]) == 13
+
+
+def test_record_a_sine_trial(env: Env, simbike: str) -> None:
+    from refbike.service.job_kinds import _recording
+    from refbike.store.models import Trial
+    from refbike.trials.analysis import analyse_recording
+
+    c, h = env.client, env.h("reviewer")
+    dev = _device(env, simbike)
+    job_id = c.post(f"/api/devices/{dev}/recordings", json={"kind": "sine", "controller": "sil", "speed_mps": 4.0, "frequency_hz": 1.0,
+                                                           "duration_s": 6, "perturbation": {"kind": "sine"}}, headers=h).json()["id"]
+    run_one(env.sessions())
+    job = c.get(f"/api/jobs/{job_id}", headers=h).json()
+    assert job["status"] == "succeeded", job
+    trial = c.get(f"/api/trials/{job['result']['trial_id']}", headers=h).json()
+    assert trial["filename"] == "bode_normal_4mps_1.0Hz.log" and trial["frequency_hz"] == 1.0
+    with env.sessions()() as db:
+        rec = _recording(db.get(Trial, trial["id"]))
+    bode = analyse_recording(rec, file=trial["filename"]).as_dict()["bode"]
+    assert bode, "no sine segment found"
 
 
 def test_model_matching_without_a_table_fails_and_stores_nothing(env: Env, simbike: str) -> None:
