@@ -99,6 +99,14 @@ def _equivalent_viscous(coulomb: float, amplitude: float) -> float:
     return 4.0 * coulomb / (np.pi * max(amplitude, 1e-3))
 
 
+def _condition_loop(setting: Setting, model: Model, controller: str, speed: float, amplitudes: Sequence[float]) -> Any:
+    """The sampled loop of one condition; Coulomb friction enters at the mean steer-rate amplitude."""
+    amp = float(np.mean(amplitudes))
+    return sampled_loop(setting.nominal, setting.controllers[controller], speed, model.perturbation,
+                        extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
+                        rate_hz=setting.rate_hz)
+
+
 def _continuous_weave(setting: Setting, model: Model, controller: str, speeds: Sequence[float]) -> dict[float, complex]:
     loop = EffectLoop(setting.nominal, setting.controllers[controller], model.perturbation)
     grid = np.unique(np.concatenate([np.linspace(min(speeds), max(speeds), 2), np.asarray(speeds, dtype=float)]))
@@ -132,10 +140,7 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
         near = _continuous_weave(setting, model, ctl, speeds)
         for v in speeds:
             idx = weave_cond[(ctl, v)]
-            amp = float(np.mean([obs.weave[i].fork_rate_amplitude for i in idx]))
-            loop = sampled_loop(setting.nominal, setting.controllers[ctl], v, p,
-                                extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
-                                rate_hz=setting.rate_hz)
+            loop = _condition_loop(setting, model, ctl, v, [obs.weave[i].fork_rate_amplitude for i in idx])
             lam = discrete_weave(loop, near[v])
             # a few representative windows per condition (first, middle, last): the bias varies
             # little between pushes of one condition, and each fit costs milliseconds
@@ -164,10 +169,7 @@ def predict(setting: Setting, model: Model, obs: Observations, bias: NDArray[np.
         near = _continuous_weave(setting, model, ctl, speeds)
         for v in speeds:
             idx = weave_cond[(ctl, v)]
-            amp = float(np.mean([obs.weave[i].fork_rate_amplitude for i in idx]))
-            loop = sampled_loop(setting.nominal, setting.controllers[ctl], v, model.perturbation,
-                                extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
-                                rate_hz=setting.rate_hz)
+            loop = _condition_loop(setting, model, ctl, v, [obs.weave[i].fork_rate_amplitude for i in idx])
             lam = discrete_weave(loop, near[v])
             sigma[idx] = lam.real
             omega[idx] = lam.imag
@@ -182,9 +184,7 @@ def predict(setting: Setting, model: Model, obs: Observations, bias: NDArray[np.
         amp_key = round(o.fork_rate_amplitude, 6) if model.coulomb > 0 else 0.0
         groups.setdefault((o.controller, o.speed, amp_key), []).append(i)
     for (ctl, v, amp), idx in groups.items():
-        loop = sampled_loop(setting.nominal, setting.controllers[ctl], v, model.perturbation,
-                            extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
-                            rate_hz=setting.rate_hz)
+        loop = _condition_loop(setting, model, ctl, v, [amp])
         freqs = np.array([obs.bode[i].frequency_hz for i in idx])
         gain, _ = discrete_bode(loop, freqs)
         lean[idx] = gain[0]

@@ -23,7 +23,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 from refbike.dynamics.errors import ParameterError
 
@@ -344,9 +344,3 @@ def save_parameter_set(params: ParameterSet, path: str | os.PathLike[str]) -> No
         atomic_write_text(path, params.to_benchmark_txt())
     else:
         atomic_write_text(path, json.dumps(params.to_dict(), indent=1) + "\n")
-
-
-def values_as_arrays(params: ParameterSet | Mapping[str, Any], names: Iterable[str] = REQUIRED_NAMES) -> dict[str, Any]:
-    """Plain dict of values (scalars or arrays) for the vectorised model functions."""
-    source = params.values if isinstance(params, ParameterSet) else params
-    return {n: source[n] for n in names}
