@@ -29,13 +29,24 @@ def register(subparsers: Any) -> None:
 SIMBIKE_URL = "socket://127.0.0.1:5760"
 
 
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the service process dies, however it dies (Linux prctl)."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: the service's own cleanup still terminates it
+
+
 def start_extra_processes(settings: Any, args: argparse.Namespace) -> list[subprocess.Popen]:
     """Processes to run beside the service in demo mode: the simulated bike on :data:`SIMBIKE_URL`.
 
     Return started :class:`subprocess.Popen` objects; ``run`` terminates them when the service stops.
     """
     bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", SIMBIKE_URL],
-                            stdout=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, preexec_fn=_die_with_parent)
     print(f"RefBike demo: simulated bike at {SIMBIKE_URL} (device 'simulated bike')", file=sys.stderr)
     return [bike]
 
