@@ -38,6 +38,15 @@ Cancelled = Callable[[], bool]
 # one BLAS thread per worker process: the batches are the parallelism
 _WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
+# Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in every worker it spawns (and in this process's
+# environment, so later spawns inherit it). Any explicit glibc trim threshold switches off the
+# dynamic mmap threshold, so every temporary array above 128 kB of a batch (stacked 4x4 plants
+# over speeds and frequencies) becomes a fresh mmap/munmap with page faults on each touch: the
+# evaluation ran ~2x slower on a worker than in-process (a quarter of it kernel time) and two
+# workers faulting at once scaled badly. Our workers keep glibc's default unless the user set it.
+_MALLOC_VAR = "MALLOC_TRIM_THRESHOLD_"
+_USER_MALLOC = os.environ.get(_MALLOC_VAR)
+
 
 class StudyCancelled(Exception):
     """The cancel check returned True; the batches still queued were cancelled."""
@@ -79,14 +88,19 @@ def open_client(address: str | None = None, n_workers: int = 2) -> Iterator[Any]
         return
     if n_workers < 1:
         raise ValueError(f"n_workers: must be at least 1, got {n_workers}")
-    cluster = LocalCluster(
-        n_workers=n_workers,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.WARNING,
-        env=_WORKER_ENV,
-    )
+    import dask
+
+    if _USER_MALLOC is None:
+        os.environ.pop(_MALLOC_VAR, None)  # left by an earlier nanny of this process
+    with dask.config.set({f"distributed.nanny.pre-spawn-environ.{_MALLOC_VAR}": _USER_MALLOC}):
+        cluster = LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.WARNING,
+            env=_WORKER_ENV,
+        )
     try:
         client = Client(cluster)
         try:
