@@ -67,6 +67,7 @@ def main() -> None:
     for workers in (1, 2):
         print(f"{workers} worker{'s' if workers > 1 else ' '}: best {best[workers]:.2f} s  (runs: {', '.join(f'{t:.2f}' for t in times[workers])})")
     load = os.getloadavg()[0]
+    print(f"load average (1 min) at the end: {load:.2f} on {os.cpu_count()} CPUs")
     if load > (os.cpu_count() or 1):
         print(f"note: load average {load:.1f} on {os.cpu_count()} CPUs: other processes share the cores, so the speed-up is understated")
     ratio = best[1] / best[2]
