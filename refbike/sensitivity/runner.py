@@ -111,10 +111,13 @@ def open_client(address: str | None = None, n_workers: int = 2) -> Iterator[Any]
         cluster.close()
 
 
-def _batches(n_rows: int, batch_size: int) -> list[slice]:
+def _batches(n_rows: int, batch_size: int, slots: int = 1) -> list[slice]:
     if batch_size < 1:
         raise ValueError(f"batch_size: must be at least 1, got {batch_size}")
     n = max(1, math.ceil(n_rows / batch_size))
+    # a whole number of batches per worker thread, so no worker is left alone with the last one
+    slots = max(1, int(slots))
+    n = min(max(n_rows, 1), math.ceil(n / slots) * slots)
     edges = np.linspace(0, n_rows, n + 1).round().astype(int)
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
@@ -140,7 +143,8 @@ def evaluate_in_batches(
     X : array_like, shape (S, d)
     client : distributed.Client
     batch_size : int
-        Rows per task; the batches are of near-equal size.
+        Rows per task at most; the batches are of near-equal size and their number a multiple of
+        the cluster's worker threads.
     progress : callable, optional
         Called as ``progress(fraction, message)`` after each finished batch, with the fraction
         mapped into ``span`` (so several studies can share one progress bar).
@@ -164,7 +168,11 @@ def evaluate_in_batches(
     progress = progress or _no_progress
     cancelled = cancelled or _never
     X = np.asarray(X, dtype=float)
-    parts = _batches(X.shape[0], batch_size)
+    try:
+        slots = sum(client.nthreads().values())
+    except Exception:  # a client without workers yet, or a stand-in: plain batch size
+        slots = 1
+    parts = _batches(X.shape[0], batch_size, slots)
     lo, hi = span
     if cancelled():
         raise StudyCancelled()
