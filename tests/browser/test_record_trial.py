@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import socket
-import subprocess
-import sys
-import time
-
 import pytest
 
 from conftest import login, shot, wait_ready
+from device_bridge.simbike.testing import running_simbike
 
 pytestmark = pytest.mark.browser
 
@@ -19,27 +15,16 @@ def _csrf(pg):
 
 
 def test_record_a_trial_from_the_page(page, server):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}", "--baud", "0"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-                break
-            except OSError:
-                time.sleep(0.1)
+    with running_simbike() as url:
+        port = url.rsplit(":", 1)[1]
         login(page, server)
         name = f"ui-simbike-{port}"
         r = page.request.post("/api/devices", headers={"X-CSRF-Token": _csrf(page)},
-                              data={"name": name, "serial_url": f"socket://127.0.0.1:{port}"})
+                              data={"name": name, "serial_url": url})
         assert r.status == 201, r.text()
         page.goto("/#/trials")
         wait_ready(page, "trials")
-        page.select_option("#rec-device", label=f"{name} (socket://127.0.0.1:{port})")
+        page.select_option("#rec-device", label=f"{name} ({url})")
         page.fill("#rec-speed", "4")
         page.fill("#rec-duration", "")  # until stopped
         page.click("#rec-start")
@@ -52,6 +37,3 @@ def test_record_a_trial_from_the_page(page, server):
         assert "eigen_normal_sil6.5n2_14.4kph.log" in link.text_content()
         link.click()
         wait_ready(page, "trial")
-    finally:
-        bike.terminate()
-        bike.wait(10)

@@ -11,40 +11,23 @@ from collections.abc import Iterator
 
 import pytest
 
+from device_bridge.simbike.testing import running_simbike
 from refbike.service.jobs import run_one
 from svc_support import Env
-
-
-def _start_bike(*extra: str) -> Iterator[str]:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}", "--baud", "0", *extra],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-                break
-            except OSError:
-                time.sleep(0.1)
-        yield f"socket://127.0.0.1:{port}"
-    finally:
-        bike.terminate()
-        bike.wait(10)
 
 
 @pytest.fixture
 def simbike() -> Iterator[str]:
     """The simulated bike on a free port (unpaced); stopped by the fixture."""
-    yield from _start_bike()
+    with running_simbike() as url:
+        yield url
 
 
 @pytest.fixture
 def csv_simbike() -> Iterator[str]:
     """The simulated bike emulating the existing firmware (plain CSV stream, pushes every 4 s)."""
-    yield from _start_bike("--csv", "--impulse-every", "4", "--impulse-amplitude", "40")
+    with running_simbike("--csv", "--impulse-every", "4", "--impulse-amplitude", "40") as url:
+        yield url
 
 
 def _device(env: Env, url: str) -> int:

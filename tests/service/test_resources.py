@@ -157,36 +157,18 @@ def test_openapi_documents_every_route_and_the_problem_schema(env: Env) -> None:
 
 
 def test_push_to_the_simulated_bike_activates_the_table(env: Env) -> None:
-    import socket
-    import subprocess
-    import sys
-    import time
+    from device_bridge.simbike.testing import running_simbike
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}", "--baud", "0"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-                break
-            except OSError:
-                time.sleep(0.1)
+    with running_simbike() as url:
         c, h = env.client, env.h("designer")
         table = _design_table(env)
-        dev = c.post("/api/devices", json={"name": "simbike", "serial_url": f"socket://127.0.0.1:{port}"}, headers=h).json()
+        dev = c.post("/api/devices", json={"name": "simbike", "serial_url": url}, headers=h).json()
         push = c.post(f"/api/devices/{dev['id']}/pushes", json=confirmed_push(dev, table), headers=h).json()
         run_one(env.sessions())
         done = c.get(f"/api/pushes/{push['id']}", headers=h).json()
         assert done["outcome"] == "succeeded", done
         job = c.get(f"/api/jobs/{done['job_id']}", headers=h).json()
         assert job["result"]["result"]["outcome"] == "activated" and job["result"]["result"]["who"] == "designer"
-    finally:
-        bike.terminate()
-        bike.wait(10)
 
 
 def _design_table(env: Env) -> dict:
