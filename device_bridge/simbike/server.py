@@ -279,10 +279,10 @@ class BikeServer:
     def _release_rx(self, now: float) -> None:
         while self._rx and self._rx[0][0] <= now:
             _, segment = self._rx.pop(0)
-            if segment.endswith(b"\x00") and self._request_fault_before():
+            if segment.endswith(b"\x00") and self._request_fault():
                 continue
             replies = self.firmware.receive(segment)
-            if segment.endswith(b"\x00") and replies and self._request_fault_after():
+            if segment.endswith(b"\x00") and replies and self._request_fault():
                 continue
             if self.telemetry_format == "csv":
                 continue  # the existing firmware never answers
@@ -293,17 +293,8 @@ class BikeServer:
             for reply in replies:
                 self._queue_tx(now + delay, self._corrupt(reply))
 
-    def _request_fault_before(self) -> bool:
-        plan, rng = self.faults, self._rng
-        if rng.random() < plan.reboot / 2:
-            self._reboot()
-            return True
-        if rng.random() < plan.disconnect / 2:
-            self._disconnect()
-            return True
-        return False
-
-    def _request_fault_after(self) -> bool:
+    def _request_fault(self) -> bool:
+        """Maybe reboot or drop the link around a request (each with half its planned rate per side)."""
         plan, rng = self.faults, self._rng
         if rng.random() < plan.reboot / 2:
             self._reboot()

@@ -45,13 +45,18 @@ def get_bicycle(db: Session, bicycle_id: int) -> Bicycle:
     return bike
 
 
+def _revision(db: Session, model: Any, parent_key: Any, parent_id: int, head: int, version: int | None, what: str) -> Any:
+    """One revision of a versioned resource (the head when ``version`` is None), or NotFound naming the version."""
+    want = head if version is None else version
+    rev = db.scalar(select(model).where(parent_key == parent_id, model.version == want))
+    if rev is None:
+        raise NotFound(f"{what} {parent_id} has no version {want}", "version")
+    return rev
+
+
 def bicycle_revision(db: Session, bicycle_id: int, version: int | None = None) -> BicycleRevision:
     bike = get_bicycle(db, bicycle_id)
-    want = bike.head_version if version is None else version
-    rev = db.scalar(select(BicycleRevision).where(BicycleRevision.bicycle_id == bicycle_id, BicycleRevision.version == want))
-    if rev is None:
-        raise NotFound(f"bicycle {bicycle_id} has no version {want}", "version")
-    return rev
+    return _revision(db, BicycleRevision, BicycleRevision.bicycle_id, bicycle_id, bike.head_version, version, "bicycle")
 
 
 def bicycle_revisions(db: Session, bicycle_id: int) -> list[BicycleRevision]:
@@ -119,11 +124,7 @@ def get_design(db: Session, design_id: int) -> Design:
 
 def design_revision(db: Session, design_id: int, version: int | None = None) -> DesignRevision:
     design = get_design(db, design_id)
-    want = design.head_version if version is None else version
-    rev = db.scalar(select(DesignRevision).where(DesignRevision.design_id == design_id, DesignRevision.version == want))
-    if rev is None:
-        raise NotFound(f"design {design_id} has no version {want}", "version")
-    return rev
+    return _revision(db, DesignRevision, DesignRevision.design_id, design_id, design.head_version, version, "design")
 
 
 def design_revisions(db: Session, design_id: int) -> list[DesignRevision]:

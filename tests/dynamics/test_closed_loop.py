@@ -1,6 +1,5 @@
 """Controllers and closed loops: SIL weave, matching on = reference + SIL, Bode, gain tables."""
 
-import control
 import numpy as np
 import pytest
 
@@ -39,12 +38,10 @@ def test_matching_on_equals_reference_plus_sil(thesis_plant, reference):
         np.testing.assert_allclose(on, ref, rtol=0, atol=1e-8)
     else:
         # a reference solved at one speed is only exact there
-        at5 = np.argmin(np.abs(GRID - 5.0))
         assert not np.allclose(on, ref, atol=1e-3)
         on5 = np.sort_complex(np.linalg.eigvals(on_loop(thesis_plant, reference, SIL)(np.array([5.0]))))
         ref5 = np.sort_complex(np.linalg.eigvals(reference_loop(reference, SIL)(np.array([5.0]))))
         np.testing.assert_allclose(on5, ref5, atol=1e-8)
-        assert at5 >= 0
 
 
 def test_matching_gains_zero_when_reference_is_plant(thesis_plant):
@@ -75,7 +72,6 @@ def test_frequency_response_against_direct_evaluation(thesis_plant, reference):
     ref_fr = frequency_response(reference_loop(reference, SIL), 4.0, freqs)
     if reference.solve_at == "each_speed":
         np.testing.assert_allclose(fr.gain_db["lean_rate"], ref_fr.gain_db["lean_rate"], atol=1e-9)
-    assert isinstance(control.ss(A[0], B[0], np.eye(4), 0), control.StateSpace)
 
 
 def test_gain_table_meets_one_percent(thesis_plant, reference):
