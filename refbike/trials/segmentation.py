@@ -5,7 +5,8 @@
   the push has ended and the free response begins, as in the thesis) and lasts one second.
 - Sine trials: complex demodulation of the steer torque at the trial frequency gives a local
   amplitude and phase; steady stretches (amplitude within a band, phase not drifting) are cut to
-  whole periods.
+  whole periods and scored at the frequency the hand actually gave there (the FFT peak refined by
+  a sine fit, as the thesis takes the input frequency), not at the nominal one.
 
 Every window carries a quality score in [0, 1]; a person can replace any window with
 :func:`~refbike.trials.windows.override_window`, which keeps the detected one as ``original``.
@@ -19,7 +20,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .frequency_response import sine_amplitude
+from .frequency_response import identify_frequency, sine_amplitude
 from .weave_fit import fit_weave
 from .windows import Window
 
@@ -189,7 +190,8 @@ def detect_sine_segments(torque: ArrayLike, frequency_hz: float, sample_rate_hz:
     amplitude_band : float
         Allowed relative deviation of the local amplitude from the segment's median.
     min_quality : float
-        Segments scoring below are dropped (score: sine-fit R^2 times amplitude steadiness).
+        Segments scoring below are dropped (score: R^2 of a sine fit at the segment's identified
+        frequency, times amplitude steadiness).
 
     Returns
     -------
@@ -221,14 +223,19 @@ def detect_sine_segments(torque: ArrayLike, frequency_hz: float, sample_rate_hz:
             length = int(round(n_periods * period))
             w0 = s0 + (s1 - s0 - length) // 2
             w1 = w0 + length
-            _, _, r2 = sine_amplitude(t[w0:w1], u[w0:w1], f)
+            # A hand-made sine drifts a few per cent off the nominal frequency; over 8-10 periods
+            # that phase drift alone would pull a nominal-frequency R^2 below 0.5 (it dropped 5 of
+            # the 46 hand-picked windows), so the fit is scored at the locally identified frequency.
+            f_seg = identify_frequency(t[w0:w1], u[w0:w1], f)
+            _, _, r2 = sine_amplitude(t[w0:w1], u[w0:w1], f_seg)
             seg_amp = amp[w0:w1]
             steadiness = 1 - min(float(np.std(seg_amp) / np.mean(seg_amp)), 1.0)
             quality = max(r2, 0.0) * steadiness
             if quality < min_quality:
                 continue
             windows.append(Window(start=int(w0), stop=int(w1), kind="sine", quality=round(quality, 4), source="auto",
-                                  note=f"{n_periods} periods, amplitude {np.mean(seg_amp):.2f} N m, R^2 {r2:.2f}"))
+                                  note=f"{n_periods} periods at {f_seg:.3f} Hz (nominal {f:g}), amplitude "
+                                       f"{np.mean(seg_amp):.2f} N m, R^2 {r2:.2f}"))
     return windows
 
 

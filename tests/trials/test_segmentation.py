@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refbike.trials.segmentation import detect_impulses, segment_recording
+from refbike.trials.segmentation import detect_impulses, detect_sine_segments, segment_recording
 from refbike.trials.weave_fit import fit_weave, weave_model
 from refbike.trials.windows import Window, override_window
 
@@ -46,15 +46,42 @@ def test_impulse_spurious(experiment, detections):
     assert spurious <= 0.1, f"impulse spurious share {spurious:.2f}"
 
 
-# Studied against the hand windows: the author took 1-4 of up to 16 steady bursts per file, most often the
-# last one(s) of the recording, not the longest, steadiest or closest to the nominal frequency. Even told
-# how many to keep, ranking by length gives recall 0.64 / spurious 0.33, by sine-fit quality 0.40 / 0.50,
-# "the last ones" 0.70 / 0.17; keeping bursts >= 60 % of the longest: 0.72 / 0.48. No physical rule found.
-@pytest.mark.xfail(strict=True, reason="sine segmentation: recall 0.79, spurious 0.74; the author's choice among "
-                   "many steady bursts per file follows no steadiness/length/frequency rule found so far")
+# Studied against the hand windows (46 in 30 files): the author took 1-4 of up to 19 bursts of sine per file,
+# most often the last or the longest one, but not consistently. Every steady segment scored at its identified
+# frequency: recall 0.87, spurious 0.72 (165 segments). Selecting among them: "the last burst" 0.49 / 0.10,
+# "the longest" 0.38 / 0.37, "last or >= 60 % of the longest" 0.81 / 0.46. Per burst, an exhaustive search over
+# pairs of thresholds on 17 features (length, relative length, position from the end, pauses before/after,
+# input/lean-rate/fork-angle sine-fit R^2, amplitude and response steadiness, frequency error, lean offset)
+# tops out at recall 0.72 / spurious 0.30 even fitted to these files, so no physical rule reproduces the choice.
+# The remaining recall misses are hand windows of 1-2 periods at a burst's edge (mm 1.2/1.3 Hz, normal 1.4/2.05
+# Hz) and mm 2.6 Hz, where the hand gave about 1.5 Hz instead of 2.6 Hz.
+@pytest.mark.xfail(strict=True, reason="sine segmentation: recall 0.87, spurious 0.72; the author's choice among "
+                   "many steady bursts per file follows no rule found (best two-feature rule 0.72/0.30)")
 def test_sine_recall_and_spurious(experiment, detections):
     recall, spurious = _scores(experiment, detections, "sine")
     assert recall >= 0.9 and spurious <= 0.1, f"sine recall {recall:.2f}, spurious {spurious:.2f}"
+
+
+def test_sine_recall_of_steady_segments(experiment, detections):
+    # every hand-picked window lies in a steady stretch the detector reports (all but the six named above)
+    recall, _ = _scores(experiment, detections, "sine")
+    assert recall >= 0.85, f"sine recall {recall:.2f}"
+
+
+def test_hand_sine_off_nominal_frequency_keeps_its_quality():
+    # a hand-made sine 6 % above nominal for 10 periods: scored at its own frequency, not dropped
+    fs, f_true, f_nominal = 100.0, 2.12, 2.0
+    t = np.arange(2000) / fs
+    rng = np.random.default_rng(1)
+    u = rng.normal(0, 0.02, t.size)
+    burst = (t >= 5) & (t < 5 + 10 / f_true)
+    u[burst] += 2.0 * np.sin(2 * np.pi * f_true * (t[burst] - 5))
+    found = detect_sine_segments(u, f_nominal, fs)
+    assert len(found) == 1
+    w = found[0]
+    assert w.quality > 0.8
+    assert 500 <= w.start and w.stop <= 500 + int(10 / f_true * fs) + 5
+    assert "2.12" in w.note
 
 
 def test_detected_eigenvalues_agree_with_hand_windows(experiment, recordings, detections):

@@ -35,17 +35,21 @@ def thesis_fits(experiment, recordings):
 
 
 def _low_speed_sigma(controller, speed):
-    # Investigated against the thesis script (kooijman_eig_fit.py, mechmotum/sbw_bicycle_with_model_matching):
-    # its per-window starts ((-3, 5.5, +-c1, 1, 1) off, (-3, 5, +-c1, 1, 1) on), curve_fit from THESIS_P0
-    # and a (sigma, omega) grid all reach the same single optimum per window (no second local optimum near
-    # sigma -2); per-window sigma off -6.4 -4.5 -3.7 -3.6 -4.8 -3.9 -8.0 -5.2, on -12.7 -6.3 -3.5 -3.3 -4.7
-    # (mean -5.02 / -6.08, median -4.7 / -4.7) while the mean omega matches the brief (6.88 vs 6.79, 5.89 vs
-    # 5.89), which pins the windows and the signal. Shifting the windows +-20 rows, 60..200-row lengths, the
-    # full response ranges, the thesis's 10 Hz Butterworth (offset 2), lean angle or fork rate never give
-    # sigma near -2.4 / -2.0 with that omega. The brief's 1.5 m/s sigmas are not reproducible from these
-    # recordings and windows; kept strict so a corrected brief or window file shows up.
-    return pytest.mark.xfail(strict=True, reason="brief's 1.5 m/s sigma (-2.44/-1.97) not reproducible: the same "
-                             "windows give one optimum per window, mean -5.02/-6.08, while mean omega matches") \
+    # Per-window thesis fits at 1.5 m/s (sigma / omega, rad/s), windows of analysis-windows.json, raw lean rate:
+    #   off: 4486 -6.44/7.38, 5420 -4.54/7.84, 6325 -3.67/8.20, 7349 -3.60/7.59, 8984 -4.85/5.71,
+    #        9750 -3.90/5.86, 10600 -8.00/7.54, 10603 -5.19/4.94  -> mean -5.02/6.88
+    #   on:  4047 -12.66/2.92, 4947 -6.27/6.67, 5868 -3.54/6.04, 6755 -3.26/6.73, 7658 -4.67/7.09 -> mean -6.08/5.89
+    # Every other speed matches the brief to 0.005 in both parts, and so does omega here: on exactly (5.890), off
+    # exactly (6.789) once the 10600 window (a near-duplicate of 10603) is left out, which pins the windows, the
+    # signal and the fit. But every single window's sigma is <= -3.26 (on) / -3.60 (off), so no subset, exclusion
+    # of failed fits, median or mean can reach -1.97 / -2.44. Also tried (thesis script kooijman_eig_fit.py,
+    # mechmotum/sbw_bicycle_with_model_matching): its per-window starts, 100/150/200-row and the script's older
+    # full-response windows, the 1 Hz first-order high-pass of its older version (-3.41/6.62 and -3.62/6.30),
+    # its 10 Hz Butterworth with offset 2, lean angle, and the theoretical weave eigenvalue (-3.39/5.53 and
+    # -3.22/5.29): none gives the brief's sigma with its omega. Blocked on the brief's 1.5 m/s sigma values;
+    # strict so a corrected brief or window file shows up.
+    return pytest.mark.xfail(strict=True, reason="brief's 1.5 m/s sigma (-2.44/-1.97) not reproducible: every window's "
+                             "thesis fit has sigma <= -3.6 / -3.3 while mean omega matches the brief") \
         if speed == 1.5 else ()
 
 
