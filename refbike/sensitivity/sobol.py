@@ -50,7 +50,7 @@ def salib_problem(params: ParameterSet, names: Sequence[str] | None = None) -> d
 
 
 def sobol_samples(problem: dict[str, Any], n_base: int, seed: int | None = 0) -> NDArray[np.float64]:
-    """Saltelli sample matrix for first and total indices (no second order).
+    """Saltelli sample matrix for first and total indices (no second order), as SALib's.
 
     Parameters
     ----------
@@ -65,11 +65,24 @@ def sobol_samples(problem: dict[str, Any], n_base: int, seed: int | None = 0) ->
     -------
     ndarray, shape (N * (d + 2), d)
     """
-    from SALib.sample import sobol as sobol_sampler
+    from scipy.stats import qmc
+    from SALib.util import scale_samples
 
     if n_base < 2 or n_base & (n_base - 1):
         raise ValueError(f"n_base: must be a power of two >= 2, got {n_base}")
-    return np.asarray(sobol_sampler.sample(problem, n_base, calc_second_order=False, scramble=True, seed=seed))
+    if problem.get("groups") is not None:
+        raise ValueError("problem: groups are not supported")
+    # SALib's sobol.sample(calc_second_order=False) builds this matrix in Python loops over
+    # rows and columns (0.1 s for N = 1024, d = 23, serial before the batches); these are the same
+    # numbers from the same scrambled sequence, block i = [A_i, AB_i^1 .. AB_i^d, B_i]
+    d = int(problem["num_vars"])
+    base = qmc.Sobol(d=2 * d, scramble=True, seed=seed).random(n_base)
+    A, B = base[:, :d], base[:, d:]
+    blocks = np.repeat(A[:, None, :], d + 2, axis=1)  # (N, d + 2, d)
+    k = np.arange(d)
+    blocks[:, 1 + k, k] = B
+    blocks[:, d + 1] = B
+    return np.asarray(scale_samples(blocks.reshape(-1, d), dict(problem)))
 
 
 def base_rows(n_rows: int, num_vars: int) -> NDArray[np.intp]:

@@ -66,6 +66,15 @@ def test_salib_problem_uses_the_uncertainty_ranges(thesis_plant) -> None:
         sobol_samples(problem, 100)
 
 
+def test_sobol_samples_are_salibs_saltelli_matrix(thesis_plant) -> None:
+    from SALib.sample import sobol as salib_sobol
+
+    problem = salib_problem(thesis_plant)
+    for n_base, seed in ((64, 0), (8, 5)):
+        expected = salib_sobol.sample(dict(problem), n_base, calc_second_order=False, scramble=True, seed=seed)
+        np.testing.assert_array_equal(sobol_samples(problem, n_base, seed), expected)
+
+
 def test_progress_reaches_the_end_of_its_span_in_order(client) -> None:
     X = np.arange(40.0).reshape(20, 2)
     seen: list[float] = []
