@@ -35,6 +35,10 @@ BLIND_CASES: Mapping[str, Mapping[str, tuple[float, float]]] = {
     "speed_sensor_calibration": {"slope": (1.04, 1.1), "offset": (-0.15, -0.05)},
     "control_delay": {"tau": (0.008, 0.02)},
     "parameter_error": {"IBzz": (1.3, 1.6), "IBxx": (1.3, 1.6), "IFyy": (0.7, 0.85)},
+    # cornering stiffness: the literature's 0.15-0.35 per degree (domain brief, section 5). Relaxation
+    # lengths above ~0.15 m make this rig's SIL loop wobble (~11 Hz) at 1.5 m/s, so such a bike
+    # could not be recorded there: the suite draws from the lengths the trials can run with.
+    "tire_lateral_slip": {"relaxation_length": (0.06, 0.14), "cornering_stiffness": (8.6, 20.0)},
 }
 
 

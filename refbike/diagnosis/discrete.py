@@ -25,11 +25,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
-from refbike.dynamics.whipple import state_space
+from .effects import Perturbation, plant_state_space
 
-from .effects import Perturbation
-
-__all__ = ["MOTOR_SCOPES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response", "free_response"]
+__all__ = ["MOTOR_SCOPES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response",
+           "free_response", "start_with_hidden_modes"]
 
 #: what a motor torque factor scales: the whole command, or everything but the SIL torque
 MOTOR_SCOPES: tuple[str, ...] = ("all", "except_sil")
@@ -85,6 +84,9 @@ class SampledLoop:
         Sample period, s.
     lean_kick : ndarray (n,)
         State jump of a unit lean-torque impulse (N m s), for impulse responses.
+    n_plant : int
+        Number of plant states at the front of the loop state (4, or 8 with tyre slip); the
+        delay line's command slots follow them.
     """
 
     M: NDArray[np.float64]
@@ -92,6 +94,7 @@ class SampledLoop:
     C: NDArray[np.float64]
     T: float
     lean_kick: NDArray[np.float64]
+    n_plant: int = 4
 
 
 def sampled_loop(nominal: ParameterSet, controller: Controller, speed: float, perturbation: Perturbation,
@@ -116,10 +119,10 @@ def sampled_loop(nominal: ParameterSet, controller: Controller, speed: float, pe
         raise ValueError(f"motor_scope: must be one of {MOTOR_SCOPES}, got {motor_scope!r}")
     p = perturbation
     T = 1.0 / rate_hz
-    A, B = state_space(p.true_plant(nominal), np.array([speed]))
-    A, B = A[0].copy(), np.asarray(B).reshape(4, 2)
+    A, B = plant_state_space(nominal, p, speed)
+    nx = A.shape[0]
     b = B[:, 1].copy()
-    A[:, 3] -= b * (p.viscous + extra_viscous)
+    A[:, 3] -= b * extra_viscous
     d, f = divmod(p.delay / T, 1.0)
     d = int(d)
     if f > 1 - 1e-9:
@@ -136,32 +139,32 @@ def sampled_loop(nominal: ParameterSet, controller: Controller, speed: float, pe
         sil = getattr(controller, "sil", None)
         F_sil = sil.feedback(v_m)[0] * p.sensor_scale if sil is not None else np.zeros(4)
         K, gk, K_fixed = k * (F - F_sil), k * g, F_sil
-    K = K + K_fixed  # applied torque per measured state
+    K = np.concatenate([K + K_fixed, np.zeros(nx - 4)])  # applied torque per plant state (reads the first four)
 
     # loop state z = [x, u_{k-1}, ..., u_{k-d-1}] (u = applied torque, delays d+1 slots)
     slots = d + 1
-    n = 4 + slots
+    n = nx + slots
     M = np.zeros((n, n))
     N = np.zeros(n)
     # x+ = Phi x + late u_{k-d-1} + on_time u_{k-d}
-    M[:4, :4] = Phi
-    M[:4, 4 + d] += late  # u_{k-d-1} is slot d (0-based: slot i holds u_{k-1-i})
+    M[:nx, :nx] = Phi
+    M[:nx, nx + d] += late  # u_{k-d-1} is slot d (0-based: slot i holds u_{k-1-i})
     if d == 0:
-        M[:4, :4] += np.outer(on_time, K)
-        N[:4] += on_time * gk
+        M[:nx, :nx] += np.outer(on_time, K)
+        N[:nx] += on_time * gk
     else:
-        M[:4, 4 + d - 1] += on_time
+        M[:nx, nx + d - 1] += on_time
     # shift register: new slot 0 = u_k, slot i = old slot i-1
-    M[4, :4] = K
-    N[4] = gk
+    M[nx, :nx] = K
+    N[nx] = gk
     for i in range(1, slots):
-        M[4 + i, 4 + i - 1] = 1.0
+        M[nx + i, nx + i - 1] = 1.0
     C = np.zeros((2, n))
     C[0, 2] = p.gyro_scale
     C[1, 1] = p.fork_scale
     kick = np.zeros(n)
-    kick[:4] = B[:, 0]
-    return SampledLoop(M, N, C, T, kick)
+    kick[:nx] = B[:, 0]
+    return SampledLoop(M, N, C, T, kick, nx)
 
 
 def discrete_weave(loop: SampledLoop, near: complex) -> complex:
@@ -189,7 +192,7 @@ def discrete_bode(loop: SampledLoop, frequencies_hz: ArrayLike) -> tuple[NDArray
 def impulse_response(loop: SampledLoop, n_samples: int) -> NDArray[np.float64]:
     """Measured lean rate after a unit lean-torque impulse at t = 0, shape (n_samples,)."""
     z = np.zeros(loop.M.shape[0])
-    z[:4] = loop.lean_kick[:4]
+    z[:loop.n_plant] = loop.lean_kick[:loop.n_plant]
     return free_response(loop, z, n_samples)
 
 
@@ -201,3 +204,58 @@ def free_response(loop: SampledLoop, z0: NDArray[np.float64], n_samples: int) ->
         out[k] = loop.C[0] @ z
         z = loop.M @ z
     return out
+
+
+def start_with_hidden_modes(loop: SampledLoop, whipple_loop: SampledLoop, known: NDArray[np.float64],
+                            lean_rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The loop state at a window's start when the plant has states the log does not hold (tyres).
+
+    The log gives the four Whipple states and the delay line (``known``: ``[x4, slots]``). The
+    loop's modes are split into those that continue the Whipple loop's modes (nearest
+    eigenvalues of ``whipple_loop``) and the extra ones (the tyre modes, e.g. an 11 Hz wobble a
+    push leaves ringing). The extra modes' amplitudes are fitted to the window's measured lean
+    rate by linear least squares; the Whipple-like modes then take whatever of ``known`` remains.
+    The extra modes are far from the weave in frequency, so this observer can reproduce the
+    ringing that biases the weave estimator but cannot imitate the weave itself.
+
+    Parameters
+    ----------
+    loop, whipple_loop : SampledLoop
+        The loop with tyre slip and the same loop without it.
+    known : ndarray (4 + slots,)
+        Logged ``[phi, delta, phidot, deltadot]`` (true units) and the delay line's commands.
+    lean_rate : ndarray (m,)
+        Measured lean rate over the window, rad/s (empty: no fit, extra modes at rest).
+
+    Returns
+    -------
+    ndarray (n,)
+    """
+    n, nx = loop.M.shape[0], loop.n_plant
+    rows = np.r_[0:4, nx:n]
+    known = np.asarray(known, dtype=float)
+    fallback = np.zeros(n)
+    fallback[rows] = known
+    mu, V = np.linalg.eig(loop.M)
+    chosen: list[int] = []
+    for m in np.linalg.eigvals(whipple_loop.M):
+        chosen.append(next(int(i) for i in np.argsort(np.abs(mu - m)) if int(i) not in chosen))
+    extra = [i for i in range(n) if i not in chosen]
+    Vs, Vx = V[:, chosen], V[:, extra]
+    Ks = Vs[rows]
+    if not extra or np.linalg.cond(Ks) > 1e10:
+        return fallback
+    base = (Vs @ np.linalg.solve(Ks, known.astype(complex))).real
+    Z = Vx - Vs @ np.linalg.solve(Ks, Vx[rows])  # extra-mode directions that keep the logged components
+    U, S, _ = np.linalg.svd(np.hstack([Z.real, Z.imag]), full_matrices=False)
+    R = U[:, S > 1e-9 * S[0]][:, :len(extra)]
+    y = np.asarray(lean_rate, dtype=float)
+    if y.size < 2 * R.shape[1]:
+        return base
+    resp = np.empty((y.size, R.shape[1] + 1))
+    Z0 = np.column_stack([base, R])
+    for k in range(y.size):
+        resp[k] = loop.C[0] @ Z0
+        Z0 = loop.M @ Z0
+    b, *_ = np.linalg.lstsq(resp[:, 1:], y - resp[:, 0], rcond=None)
+    return base + R @ b

@@ -18,8 +18,13 @@ How each effect acts (``x = [phi, delta, phidot, deltadot]``, ``b`` the steer co
   approximation, e.g. Pade, is still to do).
 - ``parameter_error`` {name: value}: the *true* plant has that value; the controller's gains stay
   designed from the nominal plant, so the error corrupts the matching exactly as on the bike.
-- ``tire_lateral_slip``: needs extra tyre states; declared (vocabulary, bounds, priors) but not
-  yet applied by either model (:class:`NotImplementedError`).
+- ``tire_lateral_slip`` relaxation_length, cornering_stiffness: the true plant is the bicycle with
+  lateral tyre forces of :mod:`refbike.dynamics.tyres` (four more states: sideways speed, yaw
+  rate and the two tyre forces); the controller still reads the four Whipple states. Sampled loop
+  and simulator only (:class:`EffectLoop` keeps the Whipple plant).
+
+:func:`plant_state_space` gives the true plant of a perturbation at one speed for both the
+sampled loop and the simulator; its first four states are always ``[phi, delta, phidot, deltadot]``.
 """
 
 from __future__ import annotations
@@ -34,12 +39,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
+from refbike.dynamics.tyres import slip_state_space
 from refbike.dynamics.whipple import state_space
 
 __all__ = [
     "Effect", "SteerViscousFriction", "SteerCoulombFriction", "MotorTorqueGain", "ForkEncoderScale",
     "LeanRateGyroScale", "SpeedSensorCalibration", "ControlDelay", "ParameterError", "TireLateralSlip",
-    "EFFECT_TYPES", "make_effect", "Perturbation", "perturbation", "EffectLoop",
+    "EFFECT_TYPES", "make_effect", "Perturbation", "perturbation", "plant_state_space", "EffectLoop",
 ]
 
 Range = tuple[float, float]
@@ -227,7 +233,7 @@ class TireLateralSlip(Effect):
     cornering_stiffness: float = 14.0
     name: ClassVar[str] = "tire_lateral_slip"
     BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType(
-        {"relaxation_length": (0.0, 1.0), "cornering_stiffness": (1.0, 60.0)})
+        {"relaxation_length": (0.01, 1.0), "cornering_stiffness": (1.0, 60.0)})
     PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType(
         {"relaxation_length": (0.175, 0.3), "cornering_stiffness": (0.15 * 180 / math.pi, 0.35 * 180 / math.pi)})
     LINEAR: ClassVar[bool] = False
@@ -280,6 +286,8 @@ class Perturbation:
         ``v_measured = slope v + offset`` (offset m/s).
     delay : float
         Command transport delay, s.
+    tyre : tuple of float or None
+        ``(relaxation_length m, cornering_stiffness 1/rad)`` when the tyres slip, else None.
     """
 
     plant_changes: Mapping[str, float] = field(default_factory=dict)
@@ -291,6 +299,7 @@ class Perturbation:
     speed_slope: float = 1.0
     speed_offset: float = 0.0
     delay: float = 0.0
+    tyre: tuple[float, float] | None = None
 
     @property
     def sensor_scale(self) -> NDArray[np.float64]:
@@ -313,10 +322,11 @@ def perturbation(effects: Sequence[Effect]) -> Perturbation:
 
     Raises
     ------
-    NotImplementedError
-        For ``tire_lateral_slip`` (no model yet).
+    ValueError
+        For two ``tire_lateral_slip`` effects (a bicycle has one pair of tyres).
     """
     changes: dict[str, float] = {}
+    tyre: tuple[float, float] | None = None
     out: dict[str, float] = dict(viscous=0.0, coulomb=0.0, motor_gain=1.0, fork_scale=1.0, gyro_scale=1.0,
                                  speed_slope=1.0, speed_offset=0.0, delay=0.0)
     for e in effects:
@@ -338,10 +348,40 @@ def perturbation(effects: Sequence[Effect]) -> Perturbation:
         elif isinstance(e, ParameterError):
             changes[e.parameter] = float(e.value)
         elif isinstance(e, TireLateralSlip):
-            raise NotImplementedError("tire_lateral_slip: needs tyre states in the plant; not modelled yet")
+            if tyre is not None:
+                raise ValueError("tire_lateral_slip: given twice; a hypothesis has one tyre model")
+            tyre = (float(e.relaxation_length), float(e.cornering_stiffness))
         else:
             raise TypeError(f"effects: {e!r} is not an Effect")
-    return Perturbation(plant_changes=MappingProxyType(changes), **out)
+    return Perturbation(plant_changes=MappingProxyType(changes), tyre=tyre, **out)
+
+
+def plant_state_space(nominal: ParameterSet, p: Perturbation, speed: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The true open-loop plant of a perturbation at one true speed (viscous friction included).
+
+    Parameters
+    ----------
+    nominal : ParameterSet
+    p : Perturbation
+    speed : float
+        True speed, m/s.
+
+    Returns
+    -------
+    A : ndarray (n, n)
+        ``n = 4`` (Whipple) or 8 (with tyre slip); the first four states are
+        ``[phi, delta, phidot, deltadot]``.
+    B : ndarray (n, 2)
+        Input ``[T_phi, T_delta]``, N m.
+    """
+    true = p.true_plant(nominal)
+    if p.tyre is None:
+        A, B = state_space(true, np.array([float(speed)]))
+        A, B = A[0].copy(), np.asarray(B).reshape(4, 2).copy()
+    else:
+        A, B = slip_state_space(true, float(speed), *p.tyre)
+    A[:, 3] -= B[:, 1] * p.viscous
+    return A, B
 
 
 @dataclass(frozen=True)
@@ -352,8 +392,8 @@ class EffectLoop:
     the sensor scales and ``v_m`` the measured speed. Same interface as
     :class:`~refbike.dynamics.closed_loop.ClosedLoop` (``matrices``, call), so
     :func:`~refbike.dynamics.closed_loop.frequency_response` and
-    :func:`~refbike.dynamics.modes.eigen_sweep` accept it. Coulomb friction and delay are ignored
-    here (``strict=True`` refuses them instead).
+    :func:`~refbike.dynamics.modes.eigen_sweep` accept it. Coulomb friction, delay and tyre slip
+    are ignored here (``strict=True`` refuses them instead).
 
     Attributes
     ----------
@@ -372,8 +412,8 @@ class EffectLoop:
 
     def __post_init__(self) -> None:
         p = self.perturbation
-        if self.strict and (p.coulomb != 0.0 or p.delay != 0.0):
-            raise ValueError("EffectLoop: Coulomb friction and delay are not linear; use the simulator")
+        if self.strict and (p.coulomb != 0.0 or p.delay != 0.0 or p.tyre is not None):
+            raise ValueError("EffectLoop: Coulomb friction, delay and tyre slip need the sampled loop or the simulator")
         object.__setattr__(self, "_true", p.true_plant(self.nominal))
 
     @property

@@ -110,7 +110,7 @@ def _parameter_range(nominal: ParameterSet, name: str) -> tuple[float, float]:
 
 
 def single_components(nominal: ParameterSet, parameters: Sequence[str] | None = None) -> list[Component]:
-    """Every single-effect component of the vocabulary (tyre slip not yet: no model of it).
+    """Every single-effect component of the vocabulary.
 
     Parameter errors are offered for ``parameters`` (default: every parameter of the linear
     model except g).
@@ -124,6 +124,7 @@ def single_components(nominal: ParameterSet, parameters: Sequence[str] | None = 
         Component("lean_rate_gyro_scale", ("s",), (0.95,), (0.5,), (1.5,)),
         Component("speed_sensor_calibration", ("slope", "offset"), (1.02, 0.0), (0.8, -0.5), (1.25, 0.5)),
         Component("control_delay", ("tau",), (0.01,), (0.0,), (0.06,)),
+        Component("tire_lateral_slip", ("relaxation_length", "cornering_stiffness"), (0.1, 14.0), (0.02, 3.0), (0.6, 60.0)),
     ]
     names = [n for n in (parameters or REQUIRED_NAMES) if n != "g"]
     for name in names:

@@ -41,6 +41,8 @@ class WeaveObservation:
     #: measured [phi, delta, phidot, deltadot] at the window's first row, and the fork command before it
     start_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     previous_command: float = 0.0
+    #: the measured lean rate over the window, rad/s (what the estimator fitted)
+    lean_rate: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -158,7 +160,8 @@ def collect_observations(experiment: Experiment, analysis: ExperimentAnalysis | 
                 state = tuple(float(rec[c][k]) for c in ("lean_angle", "fork_angle", "lean_rate", "fork_rate"))
                 previous = float(rec["command_fork"][k - 1]) if k > 0 else 0.0
                 weave.append(WeaveObservation(ctl, float(trial.speed_mps), float(entry["sigma"]), float(entry["omega"]),
-                                              window.stop - window.start, amp, result.file, state, previous))
+                                              window.stop - window.start, amp, result.file, state, previous,
+                                              tuple(float(x) for x in rec["lean_rate"][seg])))
                 rows.append(window.stop - window.start)
             else:
                 coherence = min(entry.get("coherence", {}).values() or [1.0])

@@ -11,7 +11,7 @@ keeps a fit cheap and still like for like.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -22,7 +22,7 @@ from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
 from refbike.trials.weave_fit import fit_weave
 
-from .discrete import discrete_bode, discrete_weave, free_response, sampled_loop
+from .discrete import discrete_bode, discrete_weave, free_response, sampled_loop, start_with_hidden_modes
 from .effects import EffectLoop, Perturbation
 from .observations import Observations
 
@@ -108,7 +108,12 @@ def _condition_loop(setting: Setting, model: Model, controller: str, speed: floa
 
 
 def _continuous_weave(setting: Setting, model: Model, controller: str, speeds: Sequence[float]) -> dict[float, complex]:
-    loop = EffectLoop(setting.nominal, setting.controllers[controller], model.perturbation)
+    """The continuous loop's weave per speed: the seed for picking the sampled loop's weave.
+
+    Tyre slip is left out here (the Whipple loop's weave is near the slipping one's, and the
+    tyre modes are far from it).
+    """
+    loop = EffectLoop(setting.nominal, setting.controllers[controller], replace(model.perturbation, tyre=None))
     grid = np.unique(np.concatenate([np.linspace(min(speeds), max(speeds), 2), np.asarray(speeds, dtype=float)]))
     sweep = eigen_sweep(loop, grid if grid.size > 1 else np.array([grid[0] - 0.1, grid[0]]), critical_speeds=False)
     out = {}
@@ -142,20 +147,28 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
             idx = weave_cond[(ctl, v)]
             loop = _condition_loop(setting, model, ctl, v, [obs.weave[i].fork_rate_amplitude for i in idx])
             lam = discrete_weave(loop, near[v])
-            # a few representative windows per condition (first, middle, last): the bias varies
-            # little between pushes of one condition, and each fit costs milliseconds
-            picks = idx if len(idx) <= per_condition else [idx[int(round(k))] for k in np.linspace(0, len(idx) - 1, per_condition)]
-            found = []
+            nx = loop.n_plant
+            hidden = nx > 4  # the log lacks the tyre states: observe them from each window
+            # without hidden states, a few representative windows per condition (first, middle,
+            # last): the bias varies little between pushes. With them, every window: the ringing
+            # a push leaves in the tyre modes differs from push to push.
+            picks = idx if hidden or len(idx) <= per_condition else \
+                [idx[int(round(k))] for k in np.linspace(0, len(idx) - 1, per_condition)]
+            if hidden:
+                plain = _condition_loop(setting, replace(model, perturbation=replace(p, tyre=None)), ctl, v,
+                                        [obs.weave[i].fork_rate_amplitude for i in idx])
+            found: dict[int, complex] = {}
             for i in picks:
                 o = obs.weave[i]
-                z = np.zeros(loop.M.shape[0])
-                z[:4] = np.asarray(o.start_state) / p.sensor_scale
-                z[4:] = p.motor_gain * o.previous_command
+                known = np.concatenate([np.asarray(o.start_state) / p.sensor_scale,
+                                        np.full(loop.M.shape[0] - nx, p.motor_gain * o.previous_command)])
+                z = start_with_hidden_modes(loop, plain, known, np.asarray(o.lean_rate)) if hidden else known
                 q = free_response(loop, z, o.window_rows)
                 fit = fit_weave(np.arange(q.size) / setting.rate_hz, q, method=method)
-                if fit.accepted and abs(fit.omega - lam.imag) < 0.3 * abs(lam.imag):
-                    found.append(complex(fit.sigma - lam.real, fit.omega - lam.imag))
-            bias[idx] = np.mean(found) if found else 0j
+                if fit.accepted and abs(fit.omega - lam.imag) < (0.5 if hidden else 0.3) * abs(lam.imag):
+                    found[i] = complex(fit.sigma - lam.real, fit.omega - lam.imag)
+            mean = np.mean(list(found.values())) if found else 0j
+            bias[idx] = [found.get(i, mean) for i in idx] if hidden else mean
     return bias
 
 

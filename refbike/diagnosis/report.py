@@ -88,10 +88,16 @@ def _screen_parameters(setting: Setting, obs: Observations, comps: list[Componen
 
 def _fit_l4l(setting: Setting, obs: Observations, hyp: Hypothesis, bias: np.ndarray, use_speed: bool,
              start: Sequence[float] | None = None) -> FitResult:
-    """Fit, pass the fitted model through the weave estimator, refit with its own bias."""
-    first = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=start)
-    own = estimator_bias(setting, hyp.model(first.x), obs)
-    fit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=first.x)
+    """Fit, pass the fitted model through the weave estimator, refit with its own bias.
+
+    Tyre slip gets two more rounds: the ringing its tyre modes leave in each window biases the
+    estimator strongly and in a way that depends on the tyre parameters themselves.
+    """
+    rounds = 3 if any(c.effect == "tire_lateral_slip" for c in hyp.components) else 1
+    fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=start)
+    for _ in range(rounds):
+        own = estimator_bias(setting, hyp.model(fit.x), obs)
+        fit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x)
     fit.extra["bias"] = own
     return fit
 

@@ -1,6 +1,7 @@
 """Sampled simulation of a trial: the firmware's control law at 100 Hz with zero-order hold.
 
-The continuous true plant (nominal + parameter errors + viscous steer friction) is integrated
+The continuous true plant (nominal + parameter errors + viscous steer friction, and the tyre
+states when the tyres slip) is integrated
 exactly between control samples, in ``substeps`` equal sub-intervals (exact discretisation of
 the augmented matrix ``[[A, B], [0, 0]]`` with :func:`scipy.linalg.expm`). Every ``1/rate`` s the
 controller reads the *measured* signals (sensor scales, noise) and computes the fork command
@@ -30,10 +31,10 @@ from scipy.linalg import expm
 
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
-from refbike.dynamics.whipple import benchmark_matrices, state_space
+from refbike.dynamics.whipple import benchmark_matrices
 from refbike.trials.recording import TEENSY_COLUMNS, Recording, TrialMetadata
 
-from .effects import Perturbation
+from .effects import Perturbation, plant_state_space
 
 __all__ = ["NoiseModel", "QUIET", "simulate", "impulse_trial", "sine_trial", "format_teensy_log", "write_teensy_log"]
 
@@ -115,9 +116,7 @@ def simulate(nominal: ParameterSet, controller: Controller, speed: float, durati
     p = perturbation or Perturbation()
     rng = np.random.default_rng(seed)
     true_plant = p.true_plant(nominal)
-    A, B = state_space(true_plant, np.array([speed]))
-    A, B = A[0].copy(), np.asarray(B).reshape(4, 2)
-    A[:, 3] -= B[:, 1] * p.viscous
+    A, B = plant_state_space(nominal, p, speed)
     T = 1.0 / rate_hz
     dt = T / substeps
     Phi, Gam = _discretise(A, B, dt)
@@ -143,15 +142,15 @@ def simulate(nominal: ParameterSet, controller: Controller, speed: float, durati
         meas_noise[:, 3] = rng.standard_normal(n) * noise.fork_angle * rate_hz / 10
     hand_meas = hand_true + rng.standard_normal(n) * noise.hand_torque
 
-    x = np.zeros(4)
-    states = np.zeros((n, 4))
+    x = np.zeros(A.shape[0])
+    states = np.zeros((n, A.shape[0]))
     measured = np.zeros((n, 4))
     command = np.zeros(n)
     issued = np.zeros(n * substeps)  # command in force at each substep before the delay
     applied = np.zeros(n * substeps)
     for k in range(n):
         states[k] = x
-        xm = scale * x + meas_noise[k]
+        xm = scale * x[:4] + meas_noise[k]
         if fork_rate_source == "backward_difference":
             xm[3] = (xm[1] - measured[k - 1, 1]) * rate_hz if k else 0.0
         measured[k] = xm

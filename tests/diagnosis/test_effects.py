@@ -45,8 +45,10 @@ def test_out_of_bounds_and_unknown_refused() -> None:
         make_effect("steer_viscous_friction", {"d": 1.0})
     with pytest.raises(ValueError, match="unknown"):
         make_effect("wind", {})
-    with pytest.raises(NotImplementedError):
-        perturbation([TireLateralSlip()])
+    with pytest.raises(ValueError, match="tire_lateral_slip: given twice"):
+        perturbation([TireLateralSlip(), TireLateralSlip()])
+    with pytest.raises(ValueError, match="relaxation_length"):
+        TireLateralSlip(relaxation_length=0.0)
 
 
 def test_parameter_error_prior_relative_to_nominal(thesis_plant) -> None:
