@@ -21,7 +21,8 @@ from refbike.dynamics.controllers import Controller, ModelMatching, SilControlle
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.parameters import ParameterSet, save_parameter_set
 
-from .effects import EFFECT_TYPES, Effect, ParameterError, make_effect, perturbation
+from .discrete import sampled_loop
+from .effects import EFFECT_TYPES, Effect, ParameterError, Perturbation, make_effect, perturbation
 from .simulate import NoiseModel, impulse_trial, sine_trial, write_teensy_log
 
 __all__ = ["SyntheticExperiment", "generate_experiment", "random_effect", "BLIND_EFFECTS", "THESIS_MATCHING"]
@@ -70,6 +71,17 @@ def _kph(v: float) -> str:
     return f"{v * 3.6:.1f}"
 
 
+def _check_stable(nominal: ParameterSet, controllers: Mapping[str, Controller], p: Perturbation,
+                  speeds: Sequence[float]) -> None:
+    """Refuse effects that make a trial's sampled loop unstable: no lab could record that trial."""
+    for name, ctl in controllers.items():
+        for v in speeds:
+            radius = float(np.max(np.abs(np.linalg.eigvals(sampled_loop(nominal, ctl, float(v), p).M))))
+            if radius >= 1.0:
+                raise ValueError(f"effects: the {name} loop is unstable at {v:g} m/s with these effects "
+                                 f"(spectral radius {radius:.4f} per sample); the bike could not be ridden there")
+
+
 def generate_experiment(folder: str | os.PathLike[str], nominal: ParameterSet, effects: Sequence[Effect] = (), *,
                         sil: SilController = SilController(), matching: Mapping[str, Any] | None = THESIS_MATCHING,
                         impulse_speeds: Sequence[float] = (1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0),
@@ -105,6 +117,7 @@ def generate_experiment(folder: str | os.PathLike[str], nominal: ParameterSet, e
     if matching is not None:
         ref = solve_reference(nominal, dict(matching["changed"]), list(matching["dependent"]), matching["solve_at"])
         controllers["mm"] = ModelMatching(nominal, ref, sil)
+    _check_stable(nominal, controllers, p, sorted(set(impulse_speeds) | {sine_speed}))
     file_tag = {"sil": "normal", "mm": "mm"}
     trials: list[dict[str, Any]] = []
     i = 0

@@ -116,3 +116,11 @@ def test_encoder_scale_changes_feedback_only(thesis_plant, matching) -> None:
     np.testing.assert_allclose(diff[..., :, [0, 2]], 0.0, atol=1e-12)
     fr = frequency_response(EffectLoop(thesis_plant, matching, perturbation([ForkEncoderScale(0.8)])), 4.0, [1.0, 2.0])
     assert np.all(np.isfinite(fr.gain_db["lean_rate"]))
+
+
+def test_generator_refuses_effects_that_make_a_trial_unstable(thesis_plant, tmp_path) -> None:
+    # a 0.3 m relaxation length makes the SIL loop wobble at 1.5 m/s: no lab could record it
+    from refbike.diagnosis.synthetic import generate_experiment
+    with pytest.raises(ValueError, match=r"sil loop is unstable at 1.5 m/s"):
+        generate_experiment(tmp_path, thesis_plant, [TireLateralSlip(relaxation_length=0.3, cornering_stiffness=10.0)])
+    assert not list(tmp_path.rglob("*.log"))
