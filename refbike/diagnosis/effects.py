@@ -30,17 +30,18 @@ sampled loop and the simulator; its first four states are always ``[phi, delta, 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
-from refbike.dynamics.tyres import slip_state_space
-from refbike.dynamics.whipple import state_space
+from refbike.dynamics.tyres import LateralMatrices, lateral_matrices, slip_state_space
+from refbike.dynamics.whipple import BenchmarkMatrices, benchmark_matrices, state_space
 
 __all__ = [
     "Effect", "SteerViscousFriction", "SteerCoulombFriction", "MotorTorqueGain", "ForkEncoderScale",
@@ -356,6 +357,31 @@ def perturbation(effects: Sequence[Effect]) -> Perturbation:
     return Perturbation(plant_changes=MappingProxyType(changes), tyre=tyre, **out)
 
 
+_MATRICES: "OrderedDict[tuple[int, tuple[tuple[str, float], ...]], tuple[ParameterSet, BenchmarkMatrices, list[LateralMatrices]]]" = OrderedDict()
+
+
+def _true_matrices(nominal: ParameterSet, p: Perturbation) -> tuple[BenchmarkMatrices, Callable[[], LateralMatrices]]:
+    """The true plant's matrices, memoised: a fit evaluates the same plant at every speed and
+    frequency, and building and checking the parameter set costs more than the loop itself."""
+    key = (id(nominal), tuple(sorted(p.plant_changes.items())))
+    hit = _MATRICES.get(key)
+    if hit is None or hit[0] is not nominal:
+        true = p.true_plant(nominal)
+        hit = (nominal, benchmark_matrices(true), [])
+        _MATRICES[key] = hit
+        if len(_MATRICES) > 512:
+            _MATRICES.popitem(last=False)
+    else:
+        _MATRICES.move_to_end(key)
+    entry = hit
+
+    def lateral() -> LateralMatrices:
+        if not entry[2]:
+            entry[2].append(lateral_matrices(p.true_plant(nominal)))
+        return entry[2][0]
+    return entry[1], lateral
+
+
 def plant_state_space(nominal: ParameterSet, p: Perturbation, speed: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The true open-loop plant of a perturbation at one true speed (viscous friction included).
 
@@ -374,12 +400,12 @@ def plant_state_space(nominal: ParameterSet, p: Perturbation, speed: float) -> t
     B : ndarray (n, 2)
         Input ``[T_phi, T_delta]``, N m.
     """
-    true = p.true_plant(nominal)
+    mats, lateral = _true_matrices(nominal, p)
     if p.tyre is None:
-        A, B = state_space(true, np.array([float(speed)]))
+        A, B = state_space(mats, np.array([float(speed)]))
         A, B = A[0].copy(), np.asarray(B).reshape(4, 2).copy()
     else:
-        A, B = slip_state_space(true, float(speed), *p.tyre)
+        A, B = slip_state_space(lateral(), float(speed), *p.tyre)
     A[:, 3] -= B[:, 1] * p.viscous
     return A, B
 

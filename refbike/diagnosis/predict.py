@@ -30,12 +30,24 @@ __all__ = ["CachedController", "Setting", "Model", "Prediction", "predict", "est
 
 
 class CachedController:
-    """A controller whose gains are memoised by speed (model matching re-solves per speed)."""
+    """A controller whose gains are memoised by speed (model matching re-solves per speed).
+
+    Model matching's own gains are smooth in speed, but re-solving the reference costs
+    milliseconds per new speed, and a speed-calibration fit asks for new speeds all the time.
+    So they are solved once on a grid of ``GRID`` m/s and interpolated (cubic Lagrange on the
+    four nearest nodes: about 1e-9 relative error); the SIL part, which has a kink at its
+    switching speed, is always evaluated exactly.
+    """
+
+    #: node spacing of the interpolated matching gains, m/s
+    GRID = 0.02
 
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
         self.sil = getattr(controller, "sil", None)
         self._cache: dict[tuple[float, ...], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._smooth = callable(getattr(controller, "matching", None)) and self.sil is not None
+        self._nodes: dict[int, NDArray[np.float64]] = {}
 
     def gains(self, speeds: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         v = np.asarray(speeds, dtype=float).reshape(-1)
@@ -43,10 +55,28 @@ class CachedController:
         if key not in self._cache:
             if len(self._cache) > 4096:
                 self._cache.clear()
-            F, G = self.controller.gains(v)
+            if self._smooth and np.all(v > 4 * self.GRID):
+                F, G = self._interpolated(v)
+            else:
+                F, G = self.controller.gains(v)
             self._cache[key] = (F, G)
         F, G = self._cache[key]
         return F.copy(), G.copy()
+
+    def _interpolated(self, v: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        h = self.GRID
+        first = np.floor(v / h).astype(int) - 1  # nodes first .. first + 3 bracket v
+        need = sorted({int(i) + j for i in first for j in range(4)} - set(self._nodes))
+        if need:
+            F, G = self.controller.matching(np.array(need, dtype=float) * h)  # type: ignore[attr-defined]
+            for i, f, g in zip(need, F, G):
+                self._nodes[i] = np.concatenate([f, g])
+        t = v / h - first  # in [1, 2)
+        weights = [(t - 1) * (t - 2) * (t - 3) / -6, t * (t - 2) * (t - 3) / 2, t * (t - 1) * (t - 3) / -2,
+                   t * (t - 1) * (t - 2) / 6]
+        rows = sum(w[:, None] * np.array([self._nodes[int(i) + j] for i in first]) for j, w in enumerate(weights))
+        F_mm, G = rows[:, :4], rows[:, 4:]
+        return F_mm + G[:, 1:2] * self.sil.feedback(v), G  # type: ignore[union-attr]
 
 
 @dataclass(frozen=True)
