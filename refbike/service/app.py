@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse
 
 from refbike.service import job_kinds  # noqa: F401  (registers the job kinds)
 from refbike.service.db import make_engine, make_sessionmaker
+from refbike.service.eigen_cache import EigenCache
 from refbike.service.jobs import Worker
 from refbike.service.problems import PROBLEM_RESPONSES, ProblemModel, install_problem_handlers, problem_response
 from refbike.service.settings import Settings
@@ -71,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = sessions
+    app.state.eigen_cache = EigenCache(settings.eigen_cache_bytes)  # eigenvalues of immutable revisions
     install_problem_handlers(app)
 
     @app.exception_handler(NotFound)

@@ -49,6 +49,8 @@ class Settings(BaseSettings):
     jobs_threads: int = Field(default=1, ge=1, le=16)
     jobs_poll_seconds: float = Field(default=0.5, gt=0)
     max_upload_bytes: int = Field(default=64 * 1024 * 1024, gt=0)
+    #: bytes of eigenvalue responses of (immutable) revisions kept per process; 0 turns the cache off
+    eigen_cache_bytes: int = Field(default=32 * 1024 * 1024, ge=0)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
 
     @field_validator("database_url")

@@ -19,7 +19,7 @@ from refbike.store.models import Bicycle, BicycleRevision, Design, DesignRevisio
 __all__ = [
     "VersionConflict", "NotFound", "get_bicycle", "bicycle_revision", "bicycle_revisions",
     "add_bicycle", "save_bicycle_revision", "document_diff", "get_design", "design_revision",
-    "design_revisions", "add_design", "save_design_revision",
+    "design_revisions", "add_design", "save_design_revision", "bicycle_revision_id", "design_revision_id",
 ]
 
 
@@ -57,6 +57,25 @@ def _revision(db: Session, model: Any, parent_key: Any, parent_id: int, head: in
 def bicycle_revision(db: Session, bicycle_id: int, version: int | None = None) -> BicycleRevision:
     bike = get_bicycle(db, bicycle_id)
     return _revision(db, BicycleRevision, BicycleRevision.bicycle_id, bicycle_id, bike.head_version, version, "bicycle")
+
+
+def _revision_id(db: Session, parent: Any, model: Any, parent_key: Any, parent_id: int, version: int | None, what: str,
+                 field: str) -> tuple[int, int]:
+    """(id, version) of one revision (the head when ``version`` is None) in one indexed query; NotFound as :func:`_revision`."""
+    want = parent.head_version if version is None else version
+    row = db.execute(select(parent.head_version, model.id, model.version).select_from(parent)
+                     .outerjoin(model, (parent_key == parent.id) & (model.version == want))
+                     .where(parent.id == parent_id)).first()
+    if row is None:
+        raise NotFound(f"no {what} {parent_id}", field)
+    if row[1] is None:
+        raise NotFound(f"{what} {parent_id} has no version {row[0] if version is None else version}", "version")
+    return row[1], row[2]
+
+
+def bicycle_revision_id(db: Session, bicycle_id: int, version: int | None = None) -> tuple[int, int]:
+    """(id, version) of a bicycle's revision (immutable, so a key for results derived from it)."""
+    return _revision_id(db, Bicycle, BicycleRevision, BicycleRevision.bicycle_id, bicycle_id, version, "bicycle", "bicycle_id")
 
 
 def bicycle_revisions(db: Session, bicycle_id: int) -> list[BicycleRevision]:
@@ -125,6 +144,11 @@ def get_design(db: Session, design_id: int) -> Design:
 def design_revision(db: Session, design_id: int, version: int | None = None) -> DesignRevision:
     design = get_design(db, design_id)
     return _revision(db, DesignRevision, DesignRevision.design_id, design_id, design.head_version, version, "design")
+
+
+def design_revision_id(db: Session, design_id: int, version: int | None = None) -> tuple[int, int]:
+    """(id, version) of a design's revision (immutable, and tied to one immutable plant revision)."""
+    return _revision_id(db, Design, DesignRevision, DesignRevision.design_id, design_id, version, "design", "design_id")
 
 
 def design_revisions(db: Session, design_id: int) -> list[DesignRevision]:

@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Query
-from fastapi.responses import PlainTextResponse
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import PlainTextResponse, Response
 from sqlalchemy import select
 
 from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parameter_set_from_dict
 from refbike.service.compute import eigen_doc, parse_document, parse_speeds
 from refbike.service.deps import DesignerUser, Reader, SessionDep
+from refbike.service.eigen_cache import eigen_response
 from refbike.service.problems import Problem
 from refbike.service.schemas import BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, Restore, RevisionSave, IdPath, MAX_ID
 from refbike.service.serializers import bicycle_out, bicycle_revision_out, conflicts_as_problems
 from refbike.store import repositories as repo
-from refbike.store.models import Bicycle
+from refbike.store.models import Bicycle, BicycleRevision
 
 router = APIRouter(prefix="/bicycles", tags=["bicycles"])
 
@@ -90,8 +91,10 @@ def restore(bicycle_id: IdPath, body: Restore, user: DesignerUser, db: SessionDe
 
 
 @router.get("/{bicycle_id}/eigenvalues", response_model=EigenOut, summary="Open-loop eigenvalues over speed (contract: refbike eig)")
-async def eigenvalues(bicycle_id: IdPath, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
-                version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> dict:
-    rev = repo.bicycle_revision(db, bicycle_id, version)
+async def eigenvalues(request: Request, bicycle_id: IdPath, _: Reader, db: SessionDep,
+                      speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+                      version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> Response:
+    rev_id, rev_version = repo.bicycle_revision_id(db, bicycle_id, version)  # immutable: cached per (revision, grid)
     grid = parse_speeds(speeds)
-    return eigen_doc(parameter_set_from_dict(rev.document), grid)
+    return eigen_response(request.app.state.eigen_cache, ("bicycle", bicycle_id, rev_version, rev_id), grid,
+                          lambda: eigen_doc(parameter_set_from_dict(db.get(BicycleRevision, rev_id).document), grid))

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import Response
 from sqlalchemy import select
 
 from refbike.dynamics.parameters import parameter_set_from_dict
 from refbike.service.compute import design_reference_system, eigen_doc, parse_speeds, solve_design
 from refbike.service.deps import DesignerUser, Reader, SessionDep
+from refbike.service.eigen_cache import eigen_response
 from refbike.service.routers.bicycles import SPEEDS_HELP
 from refbike.service.schemas import DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, Restore, IdPath, MAX_ID
 from refbike.service.serializers import conflicts_as_problems, design_out, design_revision_out
@@ -83,8 +85,7 @@ def restore(design_id: IdPath, body: Restore, user: DesignerUser, db: SessionDep
         return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id))
 
 
-def _reference_eigen(db: Any, rev: DesignRevision, speeds: str) -> dict:
-    grid = parse_speeds(speeds)
+def _reference_eigen(rev: DesignRevision, grid: Any) -> dict:
     plant = parameter_set_from_dict(rev.plant_revision.document)
     fields = {"reference": rev.reference, "changes": rev.changes, "dependent": rev.dependent}
     return eigen_doc(design_reference_system(plant, fields), grid)
@@ -92,6 +93,12 @@ def _reference_eigen(db: Any, rev: DesignRevision, speeds: str) -> dict:
 
 @router.get("/{design_id}/eigenvalues", response_model=EigenOut,
             summary="Eigenvalues of the solved reference bicycle over speed (contract: refbike eig)")
-async def eigenvalues(design_id: IdPath, _: Reader, db: SessionDep, speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
-                version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> dict:
-    return _reference_eigen(db, repo.design_revision(db, design_id, version), speeds)
+async def eigenvalues(request: Request, design_id: IdPath, _: Reader, db: SessionDep,
+                      speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
+                      version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> Response:
+    # design revisions are immutable and name one immutable plant revision: the sweep of
+    # (revision, grid) never changes, so it is served from the cache once computed
+    rev_id, rev_version = repo.design_revision_id(db, design_id, version)
+    grid = parse_speeds(speeds)
+    return eigen_response(request.app.state.eigen_cache, ("design", design_id, rev_version, rev_id), grid,
+                          lambda: _reference_eigen(db.get(DesignRevision, rev_id), grid))
