@@ -25,7 +25,7 @@ from .discrete import discrete_bode, discrete_weave, sampled_loop
 from .fitting import Component, FitResult, Hypothesis, fit_hypothesis, residuals, single_components
 from .localise import localise
 from .observations import Observations, collect_observations
-from .predict import Model, Setting, estimator_bias, predict
+from .predict import Model, Prediction, Setting, estimator_bias, predict
 
 __all__ = ["diagnose", "setting_from_experiment", "SIGNIFICANT_BIC", "AMBIGUOUS_BIC"]
 
@@ -128,6 +128,44 @@ def _explain(fit: FitResult, nominal: FitResult) -> str:
     before, after = nominal.errors, fit.errors
     change = ", ".join(f"{k.replace('_', ' ')} {before[k]:.2f} -> {after[k]:.2f}" for k in sorted(after) if k in before)
     return f"The recordings fit best with {' and '.join(parts)} ({change})."
+
+
+def comparison(obs: Observations, nominal: Prediction, best: Prediction) -> dict[str, list[dict[str, Any]]]:
+    """Measured values beside the nominal and the best model's like-for-like predictions.
+
+    Per controller and speed (weave: sigma, omega in 1/s) and per controller, speed and frequency
+    (Bode: gains in dB): the mean of the trials, their scatter (standard deviation; the pooled
+    scatter where one trial) and the mean prediction of each model. This is what the diagnosis
+    page draws to show the fit improve.
+    """
+    def mean(a: Any) -> float:
+        return float(np.mean(a))
+
+    weave: list[dict[str, Any]] = []
+    groups: dict[tuple[str, float], list[int]] = {}
+    for i, o in enumerate(obs.weave):
+        groups.setdefault((o.controller, o.speed), []).append(i)
+    for (ctl, v), idx in sorted(groups.items()):
+        sig = np.array([obs.weave[i].sigma for i in idx])
+        om = np.array([obs.weave[i].omega for i in idx])
+        weave.append({"controller": ctl, "speed_mps": float(v), "n": len(idx),
+                      "sigma": mean(sig), "omega": mean(om),
+                      "sigma_std": float(np.std(sig, ddof=1)) if len(idx) > 1 else obs.scatter["sigma"],
+                      "omega_std": float(np.std(om, ddof=1)) if len(idx) > 1 else obs.scatter["omega"],
+                      "nominal": {"sigma": mean(nominal.sigma[idx]), "omega": mean(nominal.omega[idx])},
+                      "best": {"sigma": mean(best.sigma[idx]), "omega": mean(best.omega[idx])}})
+    bode: list[dict[str, Any]] = []
+    bgroups: dict[tuple[str, float, float], list[int]] = {}
+    for i, o in enumerate(obs.bode):
+        bgroups.setdefault((o.controller, o.speed, round(o.frequency_hz, 3)), []).append(i)
+    for (ctl, v, f), idx in sorted(bgroups.items()):
+        bode.append({"controller": ctl, "speed_mps": float(v), "frequency_hz": float(f), "n": len(idx),
+                     "lean_rate_db": mean([obs.bode[i].lean_rate_db for i in idx]),
+                     "fork_angle_db": mean([obs.bode[i].fork_angle_db for i in idx]),
+                     "scatter_db": obs.scatter["bode_db"],
+                     "nominal": {"lean_rate_db": mean(nominal.lean_rate_db[idx]), "fork_angle_db": mean(nominal.fork_angle_db[idx])},
+                     "best": {"lean_rate_db": mean(best.lean_rate_db[idx]), "fork_angle_db": mean(best.fork_angle_db[idx])}})
+    return {"weave": weave, "bode": bode}
 
 
 def _separating_measurement(setting: Setting, a: FitResult, b: FitResult, obs: Observations) -> str:
@@ -325,6 +363,7 @@ def diagnose(experiment: Experiment, analysis: ExperimentAnalysis | None = None,
         "ranking": ranking,
         "fit": {"nominal": nominal_b.errors, "best": winner.errors},
         "held_out": _held_out(setting, obs, winner, nominal_b, use_speed),
+        "comparison": comparison(obs, nominal_b.prediction, winner.prediction),
         "observations": {"weave": len(obs.weave), "bode": len(obs.bode), "rejected_windows": obs.rejected,
                          "scatter": obs.scatter, "speed_evidence": use_speed},
     }

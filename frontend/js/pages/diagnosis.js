@@ -58,10 +58,55 @@ async function drawReport(box, run) {
     { type: "bar", name: "before (nominal model)", x: keys, y: keys.map((k) => r.fit.nominal[k]), marker: { color: "#d97706" }, meta: { fit: "nominal" } },
     { type: "bar", name: `after (${r.ranking?.[0]?.label || "best"})`, x: keys, y: keys.map((k) => r.fit.best[k]), marker: { color: "#17733a" }, meta: { fit: "best" } },
   ], { barmode: "group", yaxis: { title: { text: "normalised error" } }, height: 380 });
+  if (r.comparison) await drawComparison(box, r.comparison, r.ranking?.[0]?.label || "best");
   const rk = r.ranking || [];
   const rp = plotDiv("diag-ranking-plot", "Mean error before and after each ranked explanation");
   box.append(h("div", { class: "panel" }, rp));
   await plot(rp, [{ type: "bar", orientation: "h", name: "after", y: rk.map((e) => e.label), x: rk.map((e) => e.error_after), marker: { color: "#17733a" } },
     { type: "scatter", mode: "markers", name: "before", y: rk.map((e) => e.label), x: rk.map((e) => e.error_before), marker: { color: "#d97706", size: 10, symbol: "line-ns-open" } }],
   { height: 80 + 30 * rk.length, yaxis: { autorange: "reversed", automargin: true }, xaxis: { title: { text: "mean normalised error" } } });
+}
+
+const CTL = { sil: "matching off", mm: "matching on" };
+const COLOUR = { sil: "#1f5fa8", mm: "#a8321f" };
+
+// Measured values (mean ± scatter per condition) beside the nominal model (dashed) and the best
+// explanation (solid): the fit improving, per observable.
+async function drawComparison(box, cmp, bestLabel) {
+  const panel = h("div", { class: "panel" }, h("h2", {}, "Measured against both models"));
+  box.append(panel);
+  const weavePlot = async (id, key, title, unit) => {
+    const div = plotDiv(id, `${title} against speed: trials, nominal model and ${bestLabel}`);
+    panel.append(div);
+    const traces = [];
+    for (const ctl of [...new Set(cmp.weave.map((w) => w.controller))]) {
+      const rows = cmp.weave.filter((w) => w.controller === ctl);
+      const x = rows.map((w) => w.speed_mps);
+      traces.push({ type: "scatter", mode: "markers", name: `trials, ${CTL[ctl] || ctl}`, x, y: rows.map((w) => w[key]),
+        error_y: { type: "data", array: rows.map((w) => w[`${key}_std`]), visible: true }, marker: { color: COLOUR[ctl], size: 8 }, meta: { series: "measured", controller: ctl } },
+      { type: "scatter", mode: "lines", name: `nominal, ${CTL[ctl] || ctl}`, x, y: rows.map((w) => w.nominal[key]), line: { color: COLOUR[ctl], dash: "dash" }, meta: { series: "nominal", controller: ctl } },
+      { type: "scatter", mode: "lines", name: `best, ${CTL[ctl] || ctl}`, x, y: rows.map((w) => w.best[key]), line: { color: COLOUR[ctl] }, meta: { series: "best", controller: ctl } });
+    }
+    await plot(div, traces, { xaxis: { title: { text: "speed (m/s)" } }, yaxis: { title: { text: unit } }, height: 360 });
+  };
+  if (cmp.weave?.length) {
+    await weavePlot("diag-cmp-sigma", "sigma", "Weave damping σ", "σ (1/s)");
+    await weavePlot("diag-cmp-omega", "omega", "Weave frequency ω", "ω (rad/s)");
+  }
+  if (cmp.bode?.length) {
+    const div = plotDiv("diag-cmp-bode", `Gains from hand torque: trials, nominal model and ${bestLabel}`);
+    panel.append(div);
+    const traces = [];
+    for (const ctl of [...new Set(cmp.bode.map((b) => b.controller))]) {
+      const rows = cmp.bode.filter((b) => b.controller === ctl);
+      const x = rows.map((b) => b.frequency_hz);
+      for (const [key, label, symbol] of [["lean_rate_db", "lean rate", "circle"], ["fork_angle_db", "fork angle", "square"]]) {
+        traces.push({ type: "scatter", mode: "markers", name: `${label} trials, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b[key]),
+          error_y: { type: "data", array: rows.map((b) => b.scatter_db), visible: true }, marker: { color: COLOUR[ctl], symbol, size: 8 }, meta: { series: "measured", controller: ctl, output: key } },
+        { type: "scatter", mode: "lines", name: `${label} nominal, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.nominal[key]), line: { color: COLOUR[ctl], dash: "dash" }, meta: { series: "nominal", controller: ctl, output: key } },
+        { type: "scatter", mode: "lines", name: `${label} best, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.best[key]), line: { color: COLOUR[ctl] }, meta: { series: "best", controller: ctl, output: key } });
+      }
+    }
+    await plot(div, traces, { xaxis: { title: { text: "frequency (Hz)" } }, yaxis: { title: { text: "gain (dB)" } }, height: 400 });
+  }
 }

@@ -1,0 +1,38 @@
+"""The report's comparison block: measured values beside both models' predictions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from refbike.diagnosis.observations import BodeObservation, Observations, WeaveObservation
+from refbike.diagnosis.predict import Prediction
+from refbike.diagnosis.report import comparison
+
+
+def _obs() -> Observations:
+    weave = (WeaveObservation("sil", 2.0, -2.0, 7.0, 100, 0.5, "a"), WeaveObservation("sil", 2.0, -2.4, 7.2, 100, 0.5, "b"),
+             WeaveObservation("mm", 3.0, -1.0, 6.0, 100, 0.5, "c"))
+    bode = (BodeObservation("mm", 4.0, 1.5, -3.0, -10.0, 0.4, "d"),)
+    return Observations(weave, bode, np.array([2.0, 2.0, 3.0, 4.0]), np.array([2.0, 2.0, 3.0, 4.0]),
+                        {"sigma": 0.2, "omega": 0.15, "bode_db": 0.5, "speed": 0.01})
+
+
+def _pred(shift: float) -> Prediction:
+    return Prediction(np.array([-3.0, -3.0, -2.0]) + shift, np.array([8.0, 8.0, 7.0]) - shift,
+                      np.array([-5.0]) + shift, np.array([-12.0]) + shift, np.array([2.0, 2.0, 3.0, 4.0]))
+
+
+def test_comparison_groups_conditions_and_keeps_both_models() -> None:
+    out = comparison(_obs(), _pred(0.0), _pred(0.8))
+    mm, sil = out["weave"]  # sorted by controller, then speed
+    assert (mm["controller"], mm["speed_mps"], mm["n"]) == ("mm", 3.0, 1)
+    assert (sil["controller"], sil["speed_mps"], sil["n"]) == ("sil", 2.0, 2)
+    assert sil["sigma"] == pytest.approx(-2.2)
+    assert sil["sigma_std"] == pytest.approx(np.std([-2.0, -2.4], ddof=1))
+    assert mm["sigma_std"] == 0.2  # one trial: the pooled scatter
+    assert sil["nominal"] == {"sigma": pytest.approx(-3.0), "omega": pytest.approx(8.0)}
+    assert sil["best"] == {"sigma": pytest.approx(-2.2), "omega": pytest.approx(7.2)}
+    (b,) = out["bode"]
+    assert b["frequency_hz"] == 1.5 and b["lean_rate_db"] == -3.0
+    assert b["nominal"]["lean_rate_db"] == pytest.approx(-5.0) and b["best"]["fork_angle_db"] == pytest.approx(-11.2)
