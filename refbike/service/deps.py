@@ -7,7 +7,7 @@ from collections.abc import AsyncIterator
 from typing import Annotated, Callable
 
 from fastapi import Depends, Request
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session
 
 from refbike.service.auth import CSRF_HEADER, PERMISSIONS, SESSION_COOKIE, allowed, token_hash
@@ -21,6 +21,10 @@ __all__ = [
 ]
 
 _SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+# built once (every request runs one of them): building and cache-keying a select costs about as
+# much as running it
+_TOKEN_BY_HASH = select(ApiToken).where(ApiToken.token_hash == bindparam("token_hash"))
+_SESSION_BY_HASH = select(AuthSession).where(AuthSession.token_hash == bindparam("token_hash"))
 
 
 def get_settings(request: Request) -> Settings:
@@ -59,7 +63,7 @@ async def get_current_user(request: Request, db: SessionDep) -> User:
         scheme, _, token = auth.partition(" ")
         if scheme.lower() != "bearer" or not token.strip():
             raise _unauthenticated("Authorization must be 'Bearer <token>'")
-        row = db.scalar(select(ApiToken).where(ApiToken.token_hash == token_hash(token.strip())))
+        row = db.scalar(_TOKEN_BY_HASH, {"token_hash": token_hash(token.strip())})
         if row is None or row.revoked_at is not None or (row.expires_at is not None and row.expires_at <= now):
             raise _unauthenticated("the bearer token is unknown, revoked or expired")
         user = row.user
@@ -67,7 +71,7 @@ async def get_current_user(request: Request, db: SessionDep) -> User:
         cookie = request.cookies.get(SESSION_COOKIE)
         if not cookie:
             raise _unauthenticated("log in (POST /api/auth/login) or send a bearer token")
-        sess = db.scalar(select(AuthSession).where(AuthSession.token_hash == token_hash(cookie)))
+        sess = db.scalar(_SESSION_BY_HASH, {"token_hash": token_hash(cookie)})
         if sess is None or sess.revoked_at is not None or sess.expires_at <= now:
             raise _unauthenticated("the session has expired; log in again")
         if request.method not in _SAFE_METHODS:

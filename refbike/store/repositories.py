@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import bindparam, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -59,13 +59,32 @@ def bicycle_revision(db: Session, bicycle_id: int, version: int | None = None) -
     return _revision(db, BicycleRevision, BicycleRevision.bicycle_id, bicycle_id, bike.head_version, version, "bicycle")
 
 
+_REVISION_ID_STATEMENTS: dict[tuple[Any, bool], Any] = {}
+
+
+def _revision_id_statement(parent: Any, model: Any, parent_key: Any, head: bool) -> Any:
+    """The (head version, revision id, revision version) query of one resource, built once.
+
+    Built once and reused with bound parameters: constructing and cache-keying a select costs
+    more than running it on an indexed table, and the eigenvalue routes run it on every request.
+    """
+    key = (model, head)
+    stmt = _REVISION_ID_STATEMENTS.get(key)
+    if stmt is None:
+        want = parent.head_version if head else bindparam("version")
+        stmt = (select(parent.head_version, model.id, model.version).select_from(parent)
+                .outerjoin(model, (parent_key == parent.id) & (model.version == want))
+                .where(parent.id == bindparam("parent_id")))
+        _REVISION_ID_STATEMENTS[key] = stmt
+    return stmt
+
+
 def _revision_id(db: Session, parent: Any, model: Any, parent_key: Any, parent_id: int, version: int | None, what: str,
                  field: str) -> tuple[int, int]:
     """(id, version) of one revision (the head when ``version`` is None) in one indexed query; NotFound as :func:`_revision`."""
-    want = parent.head_version if version is None else version
-    row = db.execute(select(parent.head_version, model.id, model.version).select_from(parent)
-                     .outerjoin(model, (parent_key == parent.id) & (model.version == want))
-                     .where(parent.id == parent_id)).first()
+    stmt = _revision_id_statement(parent, model, parent_key, version is None)
+    params = {"parent_id": parent_id} if version is None else {"parent_id": parent_id, "version": version}
+    row = db.connection().execute(stmt, params).first()  # plain columns: no ORM loading
     if row is None:
         raise NotFound(f"no {what} {parent_id}", field)
     if row[1] is None:
