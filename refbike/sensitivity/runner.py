@@ -47,6 +47,18 @@ _WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THR
 _MALLOC_VAR = "MALLOC_TRIM_THRESHOLD_"
 _USER_MALLOC = os.environ.get(_MALLOC_VAR)
 
+# Housekeeping of an idle local cluster took 6 % of a core in the scheduler's process and 4-6 %
+# in each worker (the statistical profiler sampling every 10 ms, a 20 ms event-loop tick, memory
+# polls every 100 ms, system monitors every 500 ms). With two workers on two cores every bit of it
+# is taken from the batches, and none of it is used here (no dashboard, batches far below any
+# memory limit): with these settings it is ~1.5 % and ~0.7 %.
+_QUIET_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
 
 class StudyCancelled(Exception):
     """The cancel check returned True; the batches still queued were cancelled."""
@@ -92,7 +104,7 @@ def open_client(address: str | None = None, n_workers: int = 2) -> Iterator[Any]
 
     if _USER_MALLOC is None:
         os.environ.pop(_MALLOC_VAR, None)  # left by an earlier nanny of this process
-    with dask.config.set({f"distributed.nanny.pre-spawn-environ.{_MALLOC_VAR}": _USER_MALLOC}):
+    with dask.config.set({f"distributed.nanny.pre-spawn-environ.{_MALLOC_VAR}": _USER_MALLOC, **_QUIET_CONFIG}):
         cluster = LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,
@@ -102,7 +114,8 @@ def open_client(address: str | None = None, n_workers: int = 2) -> Iterator[Any]
             env=_WORKER_ENV,
         )
     try:
-        client = Client(cluster)
+        with dask.config.set(_QUIET_CONFIG):
+            client = Client(cluster)
         try:
             yield client
         finally:
