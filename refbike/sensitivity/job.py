@@ -11,9 +11,10 @@ from __future__ import annotations
 import functools
 import os
 import time
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
 from refbike.dynamics.controllers import SilController
 from refbike.dynamics.errors import ParameterError
@@ -31,7 +32,7 @@ from refbike.sensitivity.precision import precision_table, within_tolerance
 from refbike.sensitivity.runner import SCHEDULER_ENV, Cancelled, Progress, StudyCancelled, evaluate_in_batches, open_client
 from refbike.sensitivity.sobol import base_rows, salib_problem, sobol_indices_on, sobol_samples
 
-__all__ = ["DEFAULT_OPTIONS", "SensitivityOptionError", "run_sensitivity_job"]
+__all__ = ["DEFAULT_OPTIONS", "SensitivityOptionError", "run_sensitivity_job", "sobol_study"]
 
 #: the thesis's design (Chapter 3): trail 0.0803 -> 0.0763 m, five dependent parameters, the
 #: reference re-solved at every speed as the firmware did, SIL 6.5 m/s / 2 / 0.7
@@ -82,6 +83,70 @@ def _options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     if not 0 < float(opts["conf_level"]) < 1:
         raise SensitivityOptionError("conf_level: must be in (0, 1)", "conf_level")
     return opts
+
+
+def sobol_study(
+    client: Any,
+    fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    salib: dict[str, Any],
+    X: NDArray[np.float64],
+    n_base: int,
+    num_resamples: int,
+    conf_level: float,
+    seed: int | None,
+    tolerance: Mapping[str, float],
+    batch_size: int,
+    progress: Progress | None = None,
+    cancelled: Cancelled | None = None,
+    span: tuple[float, float] = (0.0, 0.95),
+    timing: dict[str, float] | None = None,
+) -> dict[str, Any]:
+    """The cluster part of the Sobol study: the samples in batches, then SALib's estimators.
+
+    The job and ``bench/bench_sobol.py`` both call this, so the benchmark times the job's code.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    fn : callable
+        Scores a block of rows, ``(k, d) -> (k, len(METRICS))``.
+    salib : dict
+        The SALib problem ``X`` was drawn from.
+    X : ndarray, shape (n_base * (d + 2), d)
+        :func:`~refbike.sensitivity.sobol.sobol_samples`.
+    n_base, num_resamples, conf_level, seed
+        As the options of :func:`run_sensitivity_job`.
+    tolerance : mapping
+        Per metric, for the distribution over the base rows.
+    batch_size : int
+        Rows per task at most.
+    progress, cancelled, span
+        As :func:`~refbike.sensitivity.runner.evaluate_in_batches`; ``progress`` reaches ``span[1]``
+        once the samples are scored.
+    timing : dict, optional
+        Gets ``sobol_samples`` and ``sobol_indices`` (s).
+
+    Returns
+    -------
+    dict
+        JSON-able: ``n_base``, ``n_samples``, ``seed``, one entry per metric, ``distribution``.
+    """
+    metric_names = tuple(m for m, _ in METRICS)
+    timing = {} if timing is None else timing
+    progress = progress or (lambda fraction, message: None)
+    t0 = time.perf_counter()
+    Y = evaluate_in_batches(fn, X, client, batch_size, progress, cancelled, span, "Sobol samples")
+    timing["sobol_samples"] = time.perf_counter() - t0
+    progress(span[1], "Sobol indices (bootstrap)")
+    if cancelled is not None and cancelled():
+        raise StudyCancelled()
+    t0 = time.perf_counter()
+    sob: dict[str, Any] = {"n_base": n_base, "n_samples": int(X.shape[0]), "seed": seed}
+    # one task per metric: the two bootstraps run side by side on the workers
+    sob.update(zip(metric_names, sobol_indices_on(client, salib, Y, num_resamples, conf_level, seed)))
+    sob["distribution"] = within_tolerance(Y[base_rows(X.shape[0], salib["num_vars"])], tolerance, metric_names)
+    timing["sobol_indices"] = time.perf_counter() - t0
+    return sob
 
 
 def run_sensitivity_job(
@@ -177,20 +242,10 @@ def run_sensitivity_job(
             result["precision"] = precision_table(oat, opts["tolerance"])
             timing["oat"] = time.perf_counter() - t0
         if X_sobol is not None:
-            t0 = time.perf_counter()
-            Y = evaluate_in_batches(fn, X_sobol, client, opts["batch_size"], progress, cancelled, (split, 0.95), "Sobol samples")
-            timing["sobol_samples"] = time.perf_counter() - t0
-            progress(0.95, "Sobol indices (bootstrap)")
-            if cancelled():
-                raise StudyCancelled()
-            t0 = time.perf_counter()
-            sob: dict[str, Any] = {"n_base": opts["sobol_n"], "n_samples": int(n_sobol), "seed": opts["seed"]}
-            # one task per metric: the two bootstraps run side by side on the workers
-            indices = sobol_indices_on(client, salib, Y, opts["num_resamples"], float(opts["conf_level"]), opts["seed"])
-            sob.update(zip(metric_names, indices))
-            sob["distribution"] = within_tolerance(Y[base_rows(n_sobol, len(names))], opts["tolerance"], metric_names)
-            result["sobol"] = sob
-            timing["sobol_indices"] = time.perf_counter() - t0
+            result["sobol"] = sobol_study(
+                client, fn, salib, X_sobol, opts["sobol_n"], opts["num_resamples"], float(opts["conf_level"]),
+                opts["seed"], opts["tolerance"], opts["batch_size"], progress, cancelled, (split, 0.95), timing,
+            )
     timing["total"] = time.perf_counter() - t_start
     result["timing_s"] = timing
     progress(1.0, "done")
