@@ -27,7 +27,7 @@ from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
 from .effects import Perturbation, plant_state_space
 
-__all__ = ["MOTOR_SCOPES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response",
+__all__ = ["MOTOR_SCOPES", "FORK_RATE_SOURCES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response",
            "free_response", "start_with_hidden_modes"]
 
 #: what a motor torque factor scales: the whole command, or everything but the SIL torque
@@ -97,8 +97,14 @@ class SampledLoop:
     n_plant: int = 4
 
 
+#: where the controller's fork rate comes from: the true rate, or the backward difference of the
+#: measured fork angle (the thesis firmware: "first-order numerical differentiation")
+FORK_RATE_SOURCES: tuple[str, ...] = ("backward_difference", "exact")
+
+
 def sampled_loop(nominal: ParameterSet, controller: Controller, speed: float, perturbation: Perturbation,
-                 *, extra_viscous: float = 0.0, motor_scope: str = "all", rate_hz: float = 100.0) -> SampledLoop:
+                 *, extra_viscous: float = 0.0, motor_scope: str = "all", rate_hz: float = 100.0,
+                 fork_rate: str = "exact") -> SampledLoop:
     """Build the sampled loop of ``controller`` (designed from ``nominal``) on the true bicycle.
 
     Parameters
@@ -114,9 +120,14 @@ def sampled_loop(nominal: ParameterSet, controller: Controller, speed: float, pe
         What the motor torque factor scales.
     rate_hz : float
         Loop rate, Hz.
+    fork_rate : {"exact", "backward_difference"}
+        The controller's fork rate. With ``"backward_difference"`` the loop state ends with the
+        previous sample's (true) fork angle.
     """
     if motor_scope not in MOTOR_SCOPES:
         raise ValueError(f"motor_scope: must be one of {MOTOR_SCOPES}, got {motor_scope!r}")
+    if fork_rate not in FORK_RATE_SOURCES:
+        raise ValueError(f"fork_rate: must be one of {FORK_RATE_SOURCES}, got {fork_rate!r}")
     p = perturbation
     T = 1.0 / rate_hz
     A, B = plant_state_space(nominal, p, speed)
@@ -139,26 +150,35 @@ def sampled_loop(nominal: ParameterSet, controller: Controller, speed: float, pe
         sil = getattr(controller, "sil", None)
         F_sil = sil.feedback(v_m)[0] * p.sensor_scale if sil is not None else np.zeros(4)
         K, gk, K_fixed = k * (F - F_sil), k * g, F_sil
-    K = np.concatenate([K + K_fixed, np.zeros(nx - 4)])  # applied torque per plant state (reads the first four)
+    K = K + K_fixed  # applied torque per true Whipple state
 
-    # loop state z = [x, u_{k-1}, ..., u_{k-d-1}] (u = applied torque, delays d+1 slots)
+    # loop state z = [x, u_{k-1}, ..., u_{k-d-1}(, delta_{k-1})] (u = applied torque, d+1 slots)
     slots = d + 1
-    n = nx + slots
+    backward = fork_rate == "backward_difference"
+    n = nx + slots + int(backward)
+    row = np.zeros(n)  # applied torque u_k as a function of the loop state
+    row[:4] = K
+    if backward:  # deltadot_k = (delta_k - delta_{k-1}) / T
+        row[1] += K[3] / T
+        row[3] = 0.0
+        row[n - 1] = -K[3] / T
     M = np.zeros((n, n))
     N = np.zeros(n)
     # x+ = Phi x + late u_{k-d-1} + on_time u_{k-d}
     M[:nx, :nx] = Phi
     M[:nx, nx + d] += late  # u_{k-d-1} is slot d (0-based: slot i holds u_{k-1-i})
     if d == 0:
-        M[:nx, :nx] += np.outer(on_time, K)
+        M[:nx, :] += np.outer(on_time, row)
         N[:nx] += on_time * gk
     else:
         M[:nx, nx + d - 1] += on_time
     # shift register: new slot 0 = u_k, slot i = old slot i-1
-    M[nx, :nx] = K
+    M[nx, :] += row
     N[nx] = gk
     for i in range(1, slots):
         M[nx + i, nx + i - 1] = 1.0
+    if backward:
+        M[n - 1, 1] = 1.0
     C = np.zeros((2, n))
     C[0, 2] = p.gyro_scale
     C[1, 1] = p.fork_scale

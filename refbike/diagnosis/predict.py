@@ -86,6 +86,8 @@ class Setting:
     nominal: ParameterSet
     controllers: Mapping[str, Controller]
     rate_hz: float = 100.0
+    #: the controller's fork rate: the thesis firmware differentiates the measured fork angle
+    fork_rate: str = "backward_difference"
 
     def __post_init__(self) -> None:
         cached = {k: c if isinstance(c, CachedController) else CachedController(c) for k, c in self.controllers.items()}
@@ -134,7 +136,7 @@ def _condition_loop(setting: Setting, model: Model, controller: str, speed: floa
     amp = float(np.mean(amplitudes))
     return sampled_loop(setting.nominal, setting.controllers[controller], speed, model.perturbation,
                         extra_viscous=_equivalent_viscous(model.coulomb, amp), motor_scope=model.motor_scope,
-                        rate_hz=setting.rate_hz)
+                        rate_hz=setting.rate_hz, fork_rate=setting.fork_rate)
 
 
 def _continuous_weave(setting: Setting, model: Model, controller: str, speeds: Sequence[float]) -> dict[float, complex]:
@@ -190,8 +192,11 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
             found: dict[int, complex] = {}
             for i in picks:
                 o = obs.weave[i]
-                known = np.concatenate([np.asarray(o.start_state) / p.sensor_scale,
-                                        np.full(loop.M.shape[0] - nx, p.motor_gain * o.previous_command)])
+                x4 = np.asarray(o.start_state) / p.sensor_scale
+                slots = loop.M.shape[0] - nx - int(setting.fork_rate == "backward_difference")
+                known = np.concatenate([x4, np.full(slots, p.motor_gain * o.previous_command)])
+                if setting.fork_rate == "backward_difference":  # the previous fork angle, from the logged difference
+                    known = np.append(known, x4[1] - x4[3] / setting.rate_hz)
                 z = start_with_hidden_modes(loop, plain, known, np.asarray(o.lean_rate)) if hidden else known
                 q = free_response(loop, z, o.window_rows)
                 fit = fit_weave(np.arange(q.size) / setting.rate_hz, q, method=method)

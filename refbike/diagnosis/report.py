@@ -174,9 +174,9 @@ def _separating_measurement(setting: Setting, a: FitResult, b: FitResult, obs: O
     for ctl in setting.controllers:
         for v in (1.5, 2.0, 3.0, 4.0, 5.0, 6.0):
             la = sampled_loop(setting.nominal, setting.controllers[ctl], v, a.hypothesis.model(a.x).perturbation,
-                              motor_scope=a.hypothesis.model(a.x).motor_scope)
+                              motor_scope=a.hypothesis.model(a.x).motor_scope, fork_rate=setting.fork_rate)
             lb = sampled_loop(setting.nominal, setting.controllers[ctl], v, b.hypothesis.model(b.x).perturbation,
-                              motor_scope=b.hypothesis.model(b.x).motor_scope)
+                              motor_scope=b.hypothesis.model(b.x).motor_scope, fork_rate=setting.fork_rate)
             wa, wb = discrete_weave(la, complex(-2, 8)), discrete_weave(lb, complex(-2, 8))
             d = abs(wa - wb) / obs.scatter["omega"]
             if d > best[0]:

@@ -76,7 +76,8 @@ def _check_stable(nominal: ParameterSet, controllers: Mapping[str, Controller], 
     """Refuse effects that make a trial's sampled loop unstable: no lab could record that trial."""
     for name, ctl in controllers.items():
         for v in speeds:
-            radius = float(np.max(np.abs(np.linalg.eigvals(sampled_loop(nominal, ctl, float(v), p).M))))
+            loop = sampled_loop(nominal, ctl, float(v), p, fork_rate="backward_difference")
+            radius = float(np.max(np.abs(np.linalg.eigvals(loop.M))))
             if radius >= 1.0:
                 raise ValueError(f"effects: the {name} loop is unstable at {v:g} m/s with these effects "
                                  f"(spectral radius {radius:.4f} per sample); the bike could not be ridden there")
@@ -88,6 +89,10 @@ def generate_experiment(folder: str | os.PathLike[str], nominal: ParameterSet, e
                         sine_speed: float = 4.0, sine_frequencies: Sequence[float] = (1.0, 1.5, 2.0, 2.5, 3.0),
                         noise: NoiseModel = NoiseModel(), seed: int = 0) -> SyntheticExperiment:
     """Simulate an experiment with ``effects`` and write it to ``folder``.
+
+    The controller runs the firmware's law: gains scheduled on the measured speed, the fork rate
+    from the backward difference of the measured fork angle. Effects that make any trial's loop
+    unstable are refused (``ValueError``) before anything is written.
 
     Parameters
     ----------
@@ -124,14 +129,15 @@ def generate_experiment(folder: str | os.PathLike[str], nominal: ParameterSet, e
     for ctl_name, ctl in controllers.items():
         for v in impulse_speeds:
             rel = f"impulse/eigen_{file_tag[ctl_name]}_sil{sil.v_avg:g}n{sil.k_low:g}_{_kph(v)}kph.log"
-            rec = impulse_trial(nominal, ctl, v, controller_name=ctl_name, perturbation=p, noise=noise, seed=seed + i)
+            rec = impulse_trial(nominal, ctl, v, controller_name=ctl_name, perturbation=p, noise=noise, seed=seed + i,
+                               fork_rate_source="backward_difference")
             write_teensy_log(rec, folder / rel)
             trials.append({"file": rel, "kind": "impulse", "controller": ctl_name, "speed_mps": float(v)})
             i += 1
         for f in sine_frequencies:
             rel = f"sine-{sine_speed:g}mps/bode_{file_tag[ctl_name]}_{sine_speed:g}mps_{f:.1f}Hz.log"
             rec = sine_trial(nominal, ctl, sine_speed, f, controller_name=ctl_name, perturbation=p, noise=noise,
-                             seed=seed + i)
+                             seed=seed + i, fork_rate_source="backward_difference")
             write_teensy_log(rec, folder / rel)
             trials.append({"file": rel, "kind": "sine", "controller": ctl_name, "speed_mps": float(sine_speed),
                            "frequency_hz": float(f)})

@@ -152,3 +152,36 @@ def test_log_round_trip(tmp_path, thesis_plant, sil_only) -> None:
         np.testing.assert_array_equal(back[c], rec[c])
     assert "-0.00000" not in format_teensy_log(rec)
     assert np.mean(np.abs(rec["y_acceleration"][100:110])) > 4 * np.mean(np.abs(rec["y_acceleration"][:90]))  # push marked
+
+
+class _ForkRateFeedback:
+    """A test controller that leans on the fork rate: SIL, -1.5 deltadot and the hand torque."""
+
+    def gains(self, speeds):
+        from refbike.dynamics.controllers import SilController
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        return SilController().feedback(v) + [0.0, 0.0, 0.0, -1.5], np.tile([0.0, 1.0], (v.size, 1))
+
+
+@pytest.mark.parametrize("source", ["exact", "backward_difference"])
+@pytest.mark.parametrize("tyres", [None, (0.1, 12.0)])
+def test_sampled_loop_is_the_simulator(thesis_plant, source: str, tyres) -> None:
+    """The sampled loop's Bode gains equal the quiet simulator's, for either fork-rate source and
+    with tyre slip; and the two sources differ, so the check can tell them apart."""
+    from refbike.diagnosis.discrete import discrete_bode, sampled_loop
+    from refbike.diagnosis.effects import TireLateralSlip
+    ctl = _ForkRateFeedback()
+    p = perturbation([TireLateralSlip(*tyres)]) if tyres else Perturbation()
+    f = 1.5
+    rec = sine_trial(thesis_plant, ctl, 4.0, f, perturbation=p, noise=QUIET, periods=6, settle_s=6.0,
+                     fork_rate_source=source)
+    n = int(round(6 * RATE / f))
+    s = slice(rec.n_rows - n, rec.n_rows)
+    gains = {out: sine_fit_response(rec.time()[s], rec["hand_torque"][s], rec[out][s], f).gain_db
+             for out in ("lean_rate", "fork_angle")}
+    own, _ = discrete_bode(sampled_loop(thesis_plant, ctl, 4.0, p, fork_rate=source), [f])
+    other = "exact" if source == "backward_difference" else "backward_difference"
+    theirs, _ = discrete_bode(sampled_loop(thesis_plant, ctl, 4.0, p, fork_rate=other), [f])
+    assert gains["lean_rate"] == pytest.approx(own[0, 0], abs=0.01)
+    assert gains["fork_angle"] == pytest.approx(own[1, 0], abs=0.01)
+    assert abs(own[1, 0] - theirs[1, 0]) > 0.05
