@@ -9,7 +9,9 @@ period T the firmware computes at ``t_k``
 
 and the motor applies ``k u`` from ``t_k + tau`` to ``t_{k+1} + tau``. A delay ``tau = (d + f) T``
 (``0 <= f < 1``) splits each sample interval into a part driven by ``u_{k-d-1}`` and one by
-``u_{k-d}``; the loop state is ``[x_k, u_{k-1}, ..., u_{k-d-1}]``. Viscous friction (and the
+``u_{k-d}``; the loop state is ``[x_k, u_{k-1}, ..., u_{k-d-1}]``, plus the previous fork angle
+when the controller's fork rate is a backward difference (as on the bike). With tyre slip ``x``
+has eight states (:mod:`refbike.dynamics.tyres`); the controller reads its first four. Viscous friction (and the
 describing-function equivalent of Coulomb friction, ``4 tau / (pi * amplitude)``) acts on the
 continuous plant. Eigenvalues are mapped back to the s-plane by ``log(mu) / T``; frequency
 responses are the discrete transfer functions at ``exp(j w T)``, i.e. what a sampled sine fit of
