@@ -2,11 +2,13 @@
 
 Starts uvicorn with 2 worker processes (``python -m refbike.service.server --workers 2``) on a free
 loopback port against a fresh SQLite file, stores the thesis bicycle and its reference design, then
-lets N client threads call ``GET /api/designs/{id}/eigenvalues`` (101 speeds) in a closed loop, each
+lets N clients call ``GET /api/designs/{id}/eigenvalues`` (101 speeds) in a closed loop, each
 request on a fresh connection (so a waiting request goes to whichever worker is free), for a
-bounded time and request count. Each level runs ``--repeats`` interleaved trials and keeps the one
-least disturbed by other processes (the CPU share they took during the trial is measured from
-/proc and reported).
+bounded time and request count. The clients are non-blocking sockets on one ``selectors`` loop in
+this process (a light load generator: it shares the two cores with the server it measures). Each
+level runs ``--repeats`` interleaved trials and keeps the one least disturbed by other processes
+(the CPU share they took during the trial, hypervisor steal included, is measured from /proc and
+reported; ``steal_share`` is the steal part alone).
 
 Pass criteria (issue 3): at 16 clients the throughput is at least 1.8x that of one client, the p99
 latency at most 10x the one-client median, and no request fails in any trial. Prints one JSON
@@ -21,12 +23,12 @@ import argparse
 import http.client
 import json
 import os
+import selectors
 import socket
 import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -73,39 +75,6 @@ def _wait_ready(port: int, timeout: float = 30) -> None:
     raise RuntimeError("the server did not become ready")
 
 
-def _get(port: int, request: bytes) -> tuple[int, bytes]:
-    """One request on a fresh connection, closed by the client after the response; (status, body).
-
-    A lean client on purpose: at 16 clients it shares the two cores with the server, so every
-    microsecond it spends is taken from the workers.
-    """
-    with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.sendall(request)
-        data = b""
-        while b"\r\n\r\n" not in data:
-            chunk = sock.recv(65536)
-            if not chunk:
-                return 0, b""
-            data += chunk
-        head, _, body = data.partition(b"\r\n\r\n")
-        length = 0
-        for line in head.split(b"\r\n")[1:]:
-            name, _, value = line.partition(b":")
-            if name.strip().lower() == b"content-length":
-                length = int(value)
-        parts = [body]
-        got = len(body)
-        while got < length:
-            chunk = sock.recv(65536)
-            if not chunk:
-                break
-            parts.append(chunk)
-            got += len(chunk)
-    status = int(head[9:12]) if head.startswith(b"HTTP/1.1 ") else 0
-    return status, b"".join(parts)
-
-
 def _busy_ticks() -> int:
     """CPU ticks spent (not idle) by the whole machine since boot (Linux /proc/stat)."""
     fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
@@ -131,55 +100,121 @@ def _tree_ticks(root: int) -> int:
     return total
 
 
+def _steal_ticks() -> int:
+    """CPU ticks the hypervisor gave to other guests while this machine wanted them (``steal``)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return fields[7] if len(fields) > 7 else 0
+
+
+class _Request:
+    """One request in flight: its socket, when it started, what has arrived."""
+
+    __slots__ = ("client", "sock", "t0", "data", "length", "body_at")
+
+    def __init__(self, client: int, sock: socket.socket, t0: float) -> None:
+        self.client, self.sock, self.t0 = client, sock, t0
+        self.data, self.length, self.body_at = b"", -1, -1
+
+
 def _run(port: int, path: str, token: str, clients: int, seconds: float, max_requests: int, server_pid: int = 0) -> dict:
+    """``clients`` closed-loop clients for ``seconds`` (or ``max_requests``), each request on a fresh connection.
+
+    The clients share one thread and one ``selectors`` loop (non-blocking sockets): no GIL
+    hand-overs between client threads, so the load generator takes little CPU from the server
+    it shares the two cores with, and a response is timed when it arrives, not when its thread
+    next gets the interpreter. A request is timed from before ``connect`` to its last byte.
+    """
     request = (f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nAuthorization: Bearer {token}\r\n"
                "\r\n").encode()
-    latencies: list[list[float]] = [[] for _ in range(clients)]
-    errors = [0] * clients
+    address = ("127.0.0.1", port)
+    latencies: list[float] = []
+    errors = [0]
     budget = [max_requests]
-    lock = threading.Lock()
-    start_gate = threading.Barrier(clients + 1)
-    stop_at = [0.0]
+    sel = selectors.DefaultSelector()
+    perf = time.perf_counter
 
-    def client(i: int) -> None:
-        start_gate.wait()
-        while time.perf_counter() < stop_at[0]:
-            with lock:
-                if budget[0] <= 0:
-                    break
-                budget[0] -= 1
-            t0 = time.perf_counter()
-            try:
-                status, body = _get(port, request)
-                ok = status == 200 and body.startswith(b'{"speeds"') and body.rstrip().endswith(b"}")
-            except OSError:
-                ok = False
-            latencies[i].append(time.perf_counter() - t0)
-            if not ok:
-                errors[i] += 1
+    def start(i: int) -> None:
+        if budget[0] <= 0 or perf() >= stop_at:
+            return
+        budget[0] -= 1
+        t0 = perf()
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        try:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            sock.connect(address)  # loopback: the kernel completes the handshake at once
+            sock.setblocking(False)
+            sock.send(request)  # ~200 bytes into an empty send buffer
+        except OSError:
+            sock.close()
+            finish(_Request(i, sock, t0), ok=False)
+            return
+        sel.register(sock, selectors.EVENT_READ, _Request(i, sock, t0))
 
-    threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
-    for t in threads:
-        t.start()
-    busy0, own0 = _busy_ticks(), _tree_ticks(server_pid) if server_pid else 0
-    stop_at[0] = time.perf_counter() + seconds
-    t_start = time.perf_counter()
-    start_gate.wait()
-    for t in threads:
-        t.join()
-    elapsed = time.perf_counter() - t_start
-    busy1, own1 = _busy_ticks(), _tree_ticks(server_pid) if server_pid else 0
+    def finish(req: _Request, ok: bool) -> None:
+        latencies.append(perf() - req.t0)
+        if not ok:
+            errors[0] += 1
+        start(req.client)
+
+    def readable(req: _Request) -> None:
+        try:
+            chunk = req.sock.recv(262144)
+        except BlockingIOError:
+            return
+        except OSError:
+            chunk = b""
+        if chunk:
+            req.data += chunk
+            if req.length < 0:
+                head_end = req.data.find(b"\r\n\r\n")
+                if head_end < 0:
+                    return
+                req.body_at = head_end + 4
+                req.length = 0
+                for line in req.data[:head_end].split(b"\r\n")[1:]:
+                    name, _, value = line.partition(b":")
+                    if name.strip().lower() == b"content-length":
+                        req.length = int(value)
+            if len(req.data) - req.body_at < req.length:
+                return
+        sel.unregister(req.sock)
+        req.sock.close()
+        body = req.data[req.body_at:] if req.body_at >= 0 else b""
+        ok = (bool(chunk) and req.data.startswith(b"HTTP/1.1 200 ") and body.startswith(b'{"speeds"')
+              and body.rstrip().endswith(b"}"))
+        finish(req, ok)
+
+    busy0, steal0, own0 = _busy_ticks(), _steal_ticks(), _tree_ticks(server_pid) if server_pid else 0
+    t_start = perf()
+    stop_at = t_start + seconds
+    for i in range(clients):
+        start(i)
+    while sel.get_map():
+        events = sel.select(timeout=1.0)
+        for key, _ in events:
+            readable(key.data)
+        now = perf()
+        for key in list(sel.get_map().values()):  # a request without an answer in 30 s is an error
+            req = key.data
+            if now - req.t0 > 30:
+                sel.unregister(req.sock)
+                req.sock.close()
+                finish(req, ok=False)
+    elapsed = perf() - t_start
+    busy1, steal1, own1 = _busy_ticks(), _steal_ticks(), _tree_ticks(server_pid) if server_pid else 0
+    sel.close()
     hz = os.sysconf("SC_CLK_TCK")
-    foreign = max(0.0, ((busy1 - busy0) - (own1 - own0)) / (hz * elapsed * (os.cpu_count() or 1)))
-    flat = sorted(x for lst in latencies for x in lst)
+    capacity = hz * elapsed * (os.cpu_count() or 1)
+    foreign = max(0.0, ((busy1 - busy0) - (own1 - own0)) / capacity)
+    flat = sorted(latencies)
     n = len(flat)
-    return {"clients": clients, "requests": n, "errors": sum(errors), "seconds": elapsed,
+    return {"clients": clients, "requests": n, "errors": errors[0], "seconds": elapsed,
             "throughput_rps": n / elapsed if elapsed else 0.0,
             "median_ms": 1000 * statistics.median(flat) if flat else None,
             "p90_ms": 1000 * flat[min(n - 1, int(0.90 * n))] if flat else None,
             "p99_ms": 1000 * flat[min(n - 1, int(0.99 * n))] if flat else None,
             "max_ms": 1000 * flat[-1] if flat else None,
-            "other_processes_cpu_share": foreign}
+            "other_processes_cpu_share": foreign, "steal_share": (steal1 - steal0) / capacity}
 
 
 def main() -> int:
@@ -192,9 +227,6 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--client-nice", type=int, default=0, help="niceness to add to the client process (default 0)")
     args = parser.parse_args()
-    # 16 client threads share one GIL: hand it over within 0.5 ms instead of 5 ms, so a thread
-    # whose response has arrived does not wait for the others (that wait would count as latency)
-    sys.setswitchinterval(0.0005)
     import gc
 
     gc.disable()  # no collector pauses in the measuring process (it allocates little and cyclically nothing)
