@@ -210,6 +210,7 @@ def sobol_indices_on(
     were the serial part of a study, which limits the speed-up from a second worker).
     """
     Y = np.asarray(Y, dtype=float).reshape(Y.shape[0], -1)
-    futures = [client.submit(sobol_indices_dict, problem, np.ascontiguousarray(Y[:, j]), num_resamples, conf_level, seed, pure=False)
-               for j in range(Y.shape[1])]
+    columns = [np.ascontiguousarray(Y[:, j]) for j in range(Y.shape[1])]
+    n = len(columns)
+    futures = client.map(sobol_indices_dict, [problem] * n, columns, [num_resamples] * n, [conf_level] * n, [seed] * n, pure=False)
     return client.gather(futures)

@@ -109,6 +109,17 @@ def test_a_failing_progress_callback_aborts_and_cancels(client) -> None:
         evaluate_in_batches(_slow_rows, np.zeros((20, 1)), client, batch_size=1, progress=progress)
 
 
+def _failing_rows(X: np.ndarray) -> np.ndarray:
+    if X[0, 0] >= 10:
+        raise ArithmeticError(f"row {X[0, 0]:g}")
+    return X
+
+
+def test_a_worker_error_reaches_the_caller(client) -> None:
+    with pytest.raises(ArithmeticError, match="row 1"):
+        evaluate_in_batches(_failing_rows, np.arange(20.0).reshape(20, 1), client, batch_size=5)
+
+
 def test_job_runs_both_studies_on_a_configured_scheduler(client, thesis_plant) -> None:
     doc = thesis_plant.to_dict()
     messages: list[tuple[float, str]] = []
