@@ -1,6 +1,7 @@
 """Blind-suite rates: N seeds per concealed effect, the share named and sized within 15 %.
 
-Run: ``.venv/bin/python bench/bench_blind.py [N_SEEDS]`` (default 10; about 20 s per case).
+Run: ``.venv/bin/python bench/bench_blind.py [N_SEEDS [EFFECT ...]]`` (default 10 seeds of every
+effect; about 20 s per case).
 Prints one line per case and a table of pass rates per effect (target: at least 90 %).
 """
 
@@ -19,8 +20,12 @@ PLANT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sbw-th
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 10
     nominal = load_parameter_set(PLANT)
+    names = sys.argv[2:] or list(BLIND_CASES)
+    unknown = sorted(set(names) - set(BLIND_CASES))
+    if unknown:
+        raise SystemExit(f"unknown effect(s) {unknown}; known: {', '.join(BLIND_CASES)}")
     rates = {}
-    for name in BLIND_CASES:
+    for name in names:
         passed = 0
         for seed in range(100, 100 + n):
             t0 = time.perf_counter()

@@ -71,16 +71,24 @@ def _kph(v: float) -> str:
     return f"{v * 3.6:.1f}"
 
 
+#: fastest divergence a trial can be recorded with, 1/s (a slow one is caught by the rider)
+MAX_GROWTH_RATE = 0.5
+
+
 def _check_stable(nominal: ParameterSet, controllers: Mapping[str, Controller], p: Perturbation,
-                  speeds: Sequence[float]) -> None:
-    """Refuse effects that make a trial's sampled loop unstable: no lab could record that trial."""
+                  speeds: Sequence[float], rate_hz: float = 100.0) -> None:
+    """Refuse effects that make a trial's loop diverge fast: no lab could record that trial.
+
+    A loop that grows more slowly than ``MAX_GROWTH_RATE`` (e.g. the thesis design at 5 m/s
+    with a speed-sensor error, e-folding in 8 s) is still ridden and recorded.
+    """
     for name, ctl in controllers.items():
         for v in speeds:
-            loop = sampled_loop(nominal, ctl, float(v), p, fork_rate="backward_difference")
-            radius = float(np.max(np.abs(np.linalg.eigvals(loop.M))))
-            if radius >= 1.0:
-                raise ValueError(f"effects: the {name} loop is unstable at {v:g} m/s with these effects "
-                                 f"(spectral radius {radius:.4f} per sample); the bike could not be ridden there")
+            loop = sampled_loop(nominal, ctl, float(v), p, fork_rate="backward_difference", rate_hz=rate_hz)
+            growth = float(np.log(np.max(np.abs(np.linalg.eigvals(loop.M))))) * rate_hz
+            if growth > MAX_GROWTH_RATE:
+                raise ValueError(f"effects: the {name} loop diverges at {v:g} m/s with these effects (e-folding "
+                                 f"in {1 / growth:.2g} s); the bike could not be ridden there")
 
 
 def generate_experiment(folder: str | os.PathLike[str], nominal: ParameterSet, effects: Sequence[Effect] = (), *,

@@ -121,6 +121,6 @@ def test_encoder_scale_changes_feedback_only(thesis_plant, matching) -> None:
 def test_generator_refuses_effects_that_make_a_trial_unstable(thesis_plant, tmp_path) -> None:
     # a 0.3 m relaxation length makes the SIL loop wobble at 1.5 m/s: no lab could record it
     from refbike.diagnosis.synthetic import generate_experiment
-    with pytest.raises(ValueError, match=r"sil loop is unstable at 1.5 m/s"):
+    with pytest.raises(ValueError, match=r"sil loop diverges at 1.5 m/s"):
         generate_experiment(tmp_path, thesis_plant, [TireLateralSlip(relaxation_length=0.3, cornering_stiffness=10.0)])
     assert not list(tmp_path.rglob("*.log"))
