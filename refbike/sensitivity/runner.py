@@ -124,6 +124,9 @@ def open_client(address: str | None = None, n_workers: int = 2) -> Iterator[Any]
         cluster.close()
 
 
+_LAST_BATCH = 0.2  # size of the last batch relative to the first
+
+
 def _batches(n_rows: int, batch_size: int, slots: int = 1) -> list[slice]:
     if batch_size < 1:
         raise ValueError(f"batch_size: must be at least 1, got {batch_size}")
@@ -131,7 +134,17 @@ def _batches(n_rows: int, batch_size: int, slots: int = 1) -> list[slice]:
     # a whole number of batches per worker thread, so no worker is left alone with the last one
     slots = max(1, int(slots))
     n = min(max(n_rows, 1), math.ceil(n / slots) * slots)
+    # With two or more rounds, sizes fall linearly to a fifth of the first: workers take the next
+    # batch as they finish one, so one that was held up (equal batches on this shared machine
+    # took 0.11 to 0.24 s) is made up for by the other taking more of the small ones, and the
+    # last batches, the one worker may finish alone, are small. Equal batches left one worker
+    # idle for up to 0.3 s of a 1.9 s study.
     edges = np.linspace(0, n_rows, n + 1).round().astype(int)
+    if n >= 2 * slots:
+        weights = np.linspace(1.0, _LAST_BATCH, n)
+        falling = (np.concatenate([[0.0], np.cumsum(weights)]) * (n_rows / weights.sum())).round().astype(int)
+        if np.all(np.diff(falling) > 0):  # else too few rows to shape: equal batches
+            edges = falling
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
@@ -156,8 +169,8 @@ def evaluate_in_batches(
     X : array_like, shape (S, d)
     client : distributed.Client
     batch_size : int
-        Rows per task at most; the batches are of near-equal size and their number a multiple of
-        the cluster's worker threads.
+        Rows per task on average; the number of batches is a multiple of the cluster's worker
+        threads, and with two or more per thread their sizes fall from 5/3 to 1/3 of the mean.
     progress : callable, optional
         Called as ``progress(fraction, message)`` after each finished batch, with the fraction
         mapped into ``span`` (so several studies can share one progress bar).
@@ -208,7 +221,8 @@ def evaluate_in_batches(
                     results[index[fut.key]] = value
             if done:
                 finished = len(parts) - len(pending)
-                progress(lo + (hi - lo) * finished / len(parts), f"{label}: {finished}/{len(parts)}")
+                rows = sum(p.stop - p.start for p, r in zip(parts, results) if r is not None)
+                progress(lo + (hi - lo) * rows / max(X.shape[0], 1), f"{label}: {finished}/{len(parts)}")
             if pending and cancelled():
                 raise StudyCancelled()
     except BaseException:

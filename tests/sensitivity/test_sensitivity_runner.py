@@ -16,7 +16,7 @@ import pytest
 from SALib.test_functions import Ishigami
 
 from refbike.sensitivity import SensitivityOptionError, StudyCancelled, run_sensitivity_job
-from refbike.sensitivity.runner import evaluate_in_batches, open_client
+from refbike.sensitivity.runner import _batches, evaluate_in_batches, open_client
 from refbike.sensitivity.sobol import salib_problem, sobol_indices, sobol_samples
 
 # analytic indices of Ishigami (a = 7, b = 0.1) on [-pi, pi]^3
@@ -73,6 +73,19 @@ def test_sobol_samples_are_salibs_saltelli_matrix(thesis_plant) -> None:
     for n_base, seed in ((64, 0), (8, 5)):
         expected = salib_sobol.sample(dict(problem), n_base, calc_second_order=False, scramble=True, seed=seed)
         np.testing.assert_array_equal(sobol_samples(problem, n_base, seed), expected)
+
+
+@pytest.mark.parametrize("n_rows, batch_size, slots", [(25600, 1600, 1), (25600, 1600, 2), (12800, 2000, 2), (483, 2000, 2), (40, 1, 2)])
+def test_batches_cover_the_rows_in_a_multiple_of_the_slots(n_rows: int, batch_size: int, slots: int) -> None:
+    parts = _batches(n_rows, batch_size, slots)
+    assert parts[0].start == 0 and parts[-1].stop == n_rows and all(a.stop == b.start for a, b in zip(parts, parts[1:]))
+    assert len(parts) % slots == 0 and len(parts) >= n_rows / batch_size
+    sizes = np.array([p.stop - p.start for p in parts])
+    if len(parts) >= 2 * slots and n_rows >= 10 * len(parts):
+        # the last batches, which one worker may run alone, are the small ones
+        assert np.all(np.diff(sizes) <= 0) and sizes[-1] <= 0.25 * sizes[0]
+    else:
+        assert sizes.max() - sizes.min() <= 1
 
 
 def test_progress_reaches_the_end_of_its_span_in_order(client) -> None:
