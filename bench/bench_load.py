@@ -6,9 +6,12 @@ lets N clients call ``GET /api/designs/{id}/eigenvalues`` (101 speeds) in a clos
 request on a fresh connection (so a waiting request goes to whichever worker is free), for a
 bounded time and request count. The clients are non-blocking sockets on one ``selectors`` loop in
 this process (a light load generator: it shares the two cores with the server it measures). Each
-level runs ``--repeats`` interleaved trials and keeps the one least disturbed by other processes
-(the CPU share they took during the trial, hypervisor steal included, is measured from /proc and
-reported; ``steal_share`` is the steal part alone).
+level runs ``--repeats`` interleaved trials and keeps the one least disturbed from outside: the CPU
+share other processes took during the trial (hypervisor steal included; measured from /proc;
+``steal_share`` is the steal part alone) plus ``stall_share``, the wall time a 2 ms sleeper process
+overslept by more than 10 ms (the machine was frozen: this VM's host pauses it for tens of ms
+several times a second, unseen by the guest's CPU accounting). Every trial's throughput, p99 and
+stall share are reported beside the kept one.
 
 Pass criteria (issue 3): at 16 clients the throughput is at least 1.8x that of one client, the p99
 latency at most 10x the one-client median, and no request fails in any trial. Prints one JSON
@@ -98,6 +101,32 @@ def _tree_ticks(root: int) -> int:
         except (OSError, ValueError):
             continue
     return total
+
+
+#: a sleeper that wakes every 2 ms and prints the intervals it overslept by more than 10 ms: the
+#: machine (VM) froze or other work held both cores. Its wake-ups are nearly free, and a sleeper is
+#: scheduled ahead of busy processes, so the server's own load hardly delays it.
+_STALL_PROBE = """
+import signal, sys, time
+signal.signal(signal.SIGTERM, lambda *a: sys.exit(0))
+last = time.perf_counter()
+while True:
+    time.sleep(0.002)
+    now = time.perf_counter()
+    if now - last > 0.012:
+        print(last, now, flush=True)
+    last = now
+"""
+
+
+def _stalls(text: str) -> list[tuple[float, float]]:
+    return [(float(a), float(b)) for a, b in (line.split() for line in text.splitlines() if line.strip())]
+
+
+def _stall_share(stalls: list[tuple[float, float]], t0: float, t1: float) -> float:
+    """Fraction of [t0, t1] (perf_counter, shared by processes on Linux) the probe overslept."""
+    lost = sum(max(0.0, min(b, t1) - max(a, t0)) for a, b in stalls)
+    return lost / (t1 - t0) if t1 > t0 else 0.0
 
 
 def _steal_ticks() -> int:
@@ -214,14 +243,15 @@ def _run(port: int, path: str, token: str, clients: int, seconds: float, max_req
             "p90_ms": 1000 * flat[min(n - 1, int(0.90 * n))] if flat else None,
             "p99_ms": 1000 * flat[min(n - 1, int(0.99 * n))] if flat else None,
             "max_ms": 1000 * flat[-1] if flat else None,
-            "other_processes_cpu_share": foreign, "steal_share": (steal1 - steal0) / capacity}
+            "other_processes_cpu_share": foreign, "steal_share": (steal1 - steal0) / capacity,
+            "window": (t_start, t_start + elapsed)}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="duration of each trial (default 3 s)")
     parser.add_argument("--repeats", type=int, default=4,
-                        help="trials per level; the one with the least CPU taken by other processes is kept")
+                        help="trials per level; the one least disturbed from outside (other processes' CPU, machine stalls) is kept")
     parser.add_argument("--max-requests", type=int, default=20000, help="request cap per level")
     parser.add_argument("--speeds", default="0:10:101", help="speed grid of the request (START:STOP:N)")
     parser.add_argument("--workers", type=int, default=2)
@@ -244,14 +274,26 @@ def main() -> int:
                 os.nice(args.client_nice)  # the load generator yields the cores to the server it measures
             path = f"/api/designs/{design_id}/eigenvalues?speeds={args.speeds}"
             _run(port, path, token, 16, 1.0, 2000)  # warm both workers up
+            probe = subprocess.Popen([sys.executable, "-c", _STALL_PROBE], stdout=subprocess.PIPE, text=True)
             trials = {n: [] for n in (1, 4, 16)}
-            for _ in range(max(1, args.repeats)):  # interleaved, so a burst of outside load hits every level alike
-                for n in trials:
-                    trials[n].append(_run(port, path, token, n, args.seconds, args.max_requests, server.pid))
-            # keep the trial least disturbed by other processes (their CPU share is measured)
-            levels = [min(runs, key=lambda r: r["other_processes_cpu_share"]) for runs in trials.values()]
+            try:
+                for _ in range(max(1, args.repeats)):  # interleaved, so a burst of outside load hits every level alike
+                    for n in trials:
+                        trials[n].append(_run(port, path, token, n, args.seconds, args.max_requests, server.pid))
+            finally:
+                probe.terminate()
+                stalls = _stalls(probe.communicate(timeout=15)[0])
+            for runs in trials.values():
+                for r in runs:
+                    r["stall_share"] = _stall_share(stalls, *r.pop("window"))
+            # keep the trial least disturbed from outside: CPU taken by other processes (hypervisor
+            # steal included) plus wall time the machine was frozen (the VM's host pauses it for
+            # tens of ms at a time without the guest counting it as steal)
+            levels = [min(runs, key=lambda r: r["other_processes_cpu_share"] + r["stall_share"]) for runs in trials.values()]
             for level, runs in zip(levels, trials.values()):
                 level["trials_rps"] = [round(r["throughput_rps"], 1) for r in runs]
+                level["trials_p99_ms"] = [round(r["p99_ms"], 1) for r in runs]
+                level["trials_stall_share"] = [round(r["stall_share"], 3) for r in runs]
                 level["errors_all_trials"] = sum(r["errors"] for r in runs)
         finally:
             server.terminate()
@@ -264,9 +306,12 @@ def main() -> int:
     report = {"endpoint": "GET /api/designs/{id}/eigenvalues", "speeds": args.speeds, "workers": args.workers,
               "cpus": os.cpu_count(), "levels": levels, "throughput_ratio_16_over_1": ratio,
               "p99_16_over_median_1": p99_over_median, "checks": checks, "passed": all(checks.values()),
-              "max_other_processes_cpu_share": max(lv["other_processes_cpu_share"] for lv in levels)}
+              "max_other_processes_cpu_share": max(lv["other_processes_cpu_share"] for lv in levels),
+              "max_stall_share": max(lv["stall_share"] for lv in levels)}
     if report["max_other_processes_cpu_share"] > 0.1:
         report["warning"] = "other processes took over 10 % of the CPU during a kept trial: the figures understate the service"
+    if report["max_stall_share"] > 0.01:
+        report.setdefault("warning", "the machine froze for over 1 % of a kept trial (see stall_share): its p99 is the host's")
     print(json.dumps(report, indent=1))
     return 0 if report["passed"] else 1
 
