@@ -21,6 +21,7 @@ sampled signals measures.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,7 +31,7 @@ from refbike.dynamics.parameters import ParameterSet
 from .effects import Perturbation, plant_state_space
 
 __all__ = ["MOTOR_SCOPES", "FORK_RATE_SOURCES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response",
-           "free_response", "start_with_hidden_modes"]
+           "free_response", "observed_start"]
 
 #: what a motor torque factor scales: the whole command, or everything but the SIL torque
 MOTOR_SCOPES: tuple[str, ...] = ("all", "except_sil")
@@ -228,56 +229,43 @@ def free_response(loop: SampledLoop, z0: NDArray[np.float64], n_samples: int) ->
     return out
 
 
-def start_with_hidden_modes(loop: SampledLoop, whipple_loop: SampledLoop, known: NDArray[np.float64],
-                            lean_rate: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The loop state at a window's start when the plant has states the log does not hold (tyres).
+def observed_start(loop: SampledLoop, z_logged: NDArray[np.float64], unknown: Sequence[int],
+                   lean_rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The loop state at a window's start, with the states the log lacks fitted to the window.
 
-    The log gives the four Whipple states and the delay line (``known``: ``[x4, slots]``). The
-    loop's modes are split into those that continue the Whipple loop's modes (nearest
-    eigenvalues of ``whipple_loop``) and the extra ones (the tyre modes, e.g. an 11 Hz wobble a
-    push leaves ringing). The extra modes' amplitudes are fitted to the window's measured lean
-    rate by linear least squares; the Whipple-like modes then take whatever of ``known`` remains.
-    The extra modes are far from the weave in frequency, so this observer can reproduce the
-    ringing that biases the weave estimator but cannot imitate the weave itself.
+    With tyre slip the log holds neither the tyre states (sideways speed, yaw rate, forces) nor,
+    exactly, the fork rate (a backward difference while fast tyre modes ring). Those components
+    of the start state are chosen so that the loop's free response best reproduces the window's
+    measured lean rate (linear least squares, a smoother of the window); the logged components
+    stay as logged. The model's own eigenvalues are untouched: the start state only sets how
+    much of each mode the window holds, which is what biases the weave estimator.
 
     Parameters
     ----------
-    loop, whipple_loop : SampledLoop
-        The loop with tyre slip and the same loop without it.
-    known : ndarray (4 + slots,)
-        Logged ``[phi, delta, phidot, deltadot]`` (true units) and the delay line's commands.
+    loop : SampledLoop
+    z_logged : ndarray (n,)
+        The loop state as logged (unknown components: any value, e.g. 0).
+    unknown : sequence of int
+        Indices of the components to fit.
     lean_rate : ndarray (m,)
-        Measured lean rate over the window, rad/s (empty: no fit, extra modes at rest).
+        Measured lean rate over the window, rad/s (fewer than ``2 len(unknown)`` samples: no fit).
 
     Returns
     -------
     ndarray (n,)
     """
-    n, nx = loop.M.shape[0], loop.n_plant
-    rows = np.r_[0:4, nx:n]
-    known = np.asarray(known, dtype=float)
-    fallback = np.zeros(n)
-    fallback[rows] = known
-    mu, V = np.linalg.eig(loop.M)
-    chosen: list[int] = []
-    for m in np.linalg.eigvals(whipple_loop.M):
-        chosen.append(next(int(i) for i in np.argsort(np.abs(mu - m)) if int(i) not in chosen))
-    extra = [i for i in range(n) if i not in chosen]
-    Vs, Vx = V[:, chosen], V[:, extra]
-    Ks = Vs[rows]
-    if not extra or np.linalg.cond(Ks) > 1e10:
-        return fallback
-    base = (Vs @ np.linalg.solve(Ks, known.astype(complex))).real
-    Z = Vx - Vs @ np.linalg.solve(Ks, Vx[rows])  # extra-mode directions that keep the logged components
-    U, S, _ = np.linalg.svd(np.hstack([Z.real, Z.imag]), full_matrices=False)
-    R = U[:, S > 1e-9 * S[0]][:, :len(extra)]
+    z = np.array(z_logged, dtype=float)
+    idx = list(unknown)
     y = np.asarray(lean_rate, dtype=float)
-    if y.size < 2 * R.shape[1]:
-        return base
-    resp = np.empty((y.size, R.shape[1] + 1))
-    Z0 = np.column_stack([base, R])
+    if not idx or y.size < 2 * len(idx):
+        return z
+    Z0 = np.zeros((z.size, len(idx) + 1))
+    Z0[:, 0] = z
+    Z0[idx, np.arange(1, len(idx) + 1)] = 1.0
+    resp = np.empty((y.size, len(idx) + 1))
     for k in range(y.size):
         resp[k] = loop.C[0] @ Z0
         Z0 = loop.M @ Z0
     b, *_ = np.linalg.lstsq(resp[:, 1:], y - resp[:, 0], rcond=None)
-    return base + R @ b
+    z[idx] += b
+    return z

@@ -22,7 +22,7 @@ from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
 from refbike.trials.weave_fit import fit_weave
 
-from .discrete import discrete_bode, discrete_weave, free_response, sampled_loop, start_with_hidden_modes
+from .discrete import discrete_bode, discrete_weave, free_response, observed_start, sampled_loop
 from .effects import EffectLoop, Perturbation
 from .observations import Observations
 
@@ -186,18 +186,16 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
             # a push leaves in the tyre modes differs from push to push.
             picks = idx if hidden or len(idx) <= per_condition else \
                 [idx[int(round(k))] for k in np.linspace(0, len(idx) - 1, per_condition)]
-            if hidden:
-                plain = _condition_loop(setting, replace(model, perturbation=replace(p, tyre=None)), ctl, v,
-                                        [obs.weave[i].fork_rate_amplitude for i in idx])
             found: dict[int, complex] = {}
             for i in picks:
                 o = obs.weave[i]
                 x4 = np.asarray(o.start_state) / p.sensor_scale
                 slots = loop.M.shape[0] - nx - int(setting.fork_rate == "backward_difference")
-                known = np.concatenate([x4, np.full(slots, p.motor_gain * o.previous_command)])
+                z = np.concatenate([x4, np.zeros(nx - 4), np.full(slots, p.motor_gain * o.previous_command)])
                 if setting.fork_rate == "backward_difference":  # the previous fork angle, from the logged difference
-                    known = np.append(known, x4[1] - x4[3] / setting.rate_hz)
-                z = start_with_hidden_modes(loop, plain, known, np.asarray(o.lean_rate)) if hidden else known
+                    z = np.append(z, x4[1] - x4[3] / setting.rate_hz)
+                if hidden:  # fork rate and tyre states from the window itself
+                    z = observed_start(loop, z, [3, *range(4, nx)], np.asarray(o.lean_rate))
                 q = free_response(loop, z, o.window_rows)
                 fit = fit_weave(np.arange(q.size) / setting.rate_hz, q, method=method)
                 if fit.accepted and abs(fit.omega - lam.imag) < (0.5 if hidden else 0.3) * abs(lam.imag):

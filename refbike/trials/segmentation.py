@@ -103,7 +103,8 @@ def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate
     acc = np.asarray(y_acceleration, dtype=float)
     fs = float(sample_rate_hz)
     n_win = int(round(window_s * fs))
-    acc_s = _smooth(acc - np.median(acc), max(int(0.05 * fs), 1))
+    smooth_n = max(int(0.05 * fs), 1)
+    acc_s = _smooth(acc - np.median(acc), smooth_n)
     q_s = _smooth(q, 3)
     noise = 1.4826 * float(np.median(np.abs(np.diff(q)))) / math.sqrt(2)
     peak_min = max(_MIN_PEAK_RATE, 8 * noise)
@@ -132,7 +133,18 @@ def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate
         i = int(above[0])
         while i + 1 < seg.size and seg[i + 1] >= seg[i]:
             i += 1
+        # a fast mode (tyre, steer) can ring while the push still acts: a free response starts
+        # only once the push is over, so pass peaks that come before its end (the run's end
+        # less the smoothing's reach)
+        while start + i < stop - smooth_n // 2 and i + 1 < seg.size:
+            while i + 1 < seg.size and seg[i + 1] < seg[i]:
+                i += 1
+            while i + 1 < seg.size and seg[i + 1] >= seg[i]:
+                i += 1
+        # the peak of the raw signal next to the smoothed one (smoothing shifts a skewed peak)
         w0 = start + i
+        if 0 < w0 < q.size - 1:
+            w0 += int(np.argmax(sign * q[w0 - 1:w0 + 2])) - 1
         w1 = w0 + n_win
         if w1 > q.size:
             continue

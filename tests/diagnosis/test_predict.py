@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from refbike.diagnosis.discrete import free_response, sampled_loop, start_with_hidden_modes
-from refbike.diagnosis.effects import Perturbation, TireLateralSlip, perturbation
+from refbike.diagnosis.discrete import free_response, observed_start, sampled_loop
+from refbike.diagnosis.effects import TireLateralSlip, perturbation
 from refbike.diagnosis.predict import CachedController
 
 
@@ -22,18 +22,18 @@ def test_interpolated_matching_gains_equal_the_solved_ones(matching) -> None:
 
 
 def test_observer_recovers_the_tyre_ringing(thesis_plant, sil_only) -> None:
-    # a true slipping loop started with tyre states away from rest: from the logged four states and
-    # the lean rate, the observer must find a start whose response matches the true one
+    # a slipping loop started with fork rate and tyre states the log does not hold: from the
+    # logged states and the lean rate, the observer must find a start whose response is the true one
     p = perturbation([TireLateralSlip(0.1, 12.0)])
     loop = sampled_loop(thesis_plant, sil_only, 2.0, p)
-    plain = sampled_loop(thesis_plant, sil_only, 2.0, Perturbation())
     z_true = np.zeros(loop.M.shape[0])
     z_true[:8] = [0.01, 0.002, 0.4, 0.3, 0.05, 0.1, 20.0, -30.0]
     measured = free_response(loop, z_true, 100)
-    known = z_true[np.r_[0:4, 8:loop.M.shape[0]]]
-    z = start_with_hidden_modes(loop, plain, known, measured)
-    np.testing.assert_allclose(z[:4], z_true[:4], atol=1e-9)
-    assert np.max(np.abs(free_response(loop, z, 100) - measured)) < 1e-3 * np.max(np.abs(measured))
-    # without the lean rate the tyre modes start at rest, which misses the ringing
-    rest = start_with_hidden_modes(loop, plain, known, np.array([]))
+    unknown = [3, 4, 5, 6, 7]
+    logged = z_true.copy()
+    logged[unknown] = 0.0
+    z = observed_start(loop, logged, unknown, measured)
+    np.testing.assert_allclose(z, z_true, rtol=1e-6, atol=1e-6)
+    # without the lean rate nothing is fitted, and the ringing is missed
+    rest = observed_start(loop, logged, unknown, np.array([]))
     assert np.max(np.abs(free_response(loop, rest, 100) - measured)) > 0.02 * np.max(np.abs(measured))

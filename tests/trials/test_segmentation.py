@@ -121,6 +121,25 @@ def test_simulated_pushes_are_found():
     assert all(w.quality > 0.9 for w in found)
 
 
+def test_window_starts_after_the_push_when_a_fast_mode_rings():
+    # a 14 Hz mode rings on top of the push: its first peak comes while the push still acts, and
+    # a free response may only start once the push is over (row s)
+    fs, n = 100.0, 3000
+    rng = np.random.default_rng(5)
+    acc = rng.normal(0, 0.3, n)
+    q = rng.normal(0, 0.014, n)
+    starts = [500, 1500, 2500]
+    t = np.arange(200) / fs
+    for s in starts:
+        k = np.arange(15)
+        acc[s - 15:s] += 4.0
+        q[s - 15:s] += np.linspace(0, 0.6, 15) + 0.15 * np.sin(2 * np.pi * 14 * k / fs)
+        q[s:s + 200] += weave_model(t, -2.0, 7.5, 0.0, 0.0, 0.6)
+    found = detect_impulses(q, acc, fs, min_quality=0)
+    assert len(found) == 3
+    assert all(0 <= w.start - s <= 3 for w, s in zip(found, starts)), [w.start for w in found]
+
+
 def _protocol_recording(rng, pushes, fs=100.0, n=6000):
     """Lean rate, lateral and fore-aft acceleration with pushes ``(row, amplitude, marker)``."""
     acc = rng.normal(0, 0.3, n)
