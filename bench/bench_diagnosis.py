@@ -33,8 +33,12 @@ def main() -> None:
         ratio = best[key] / nominal[key]
         print(f"{key:14s} {nominal[key]:8.3f} {best[key]:8.3f} {ratio:7.1%} {THESIS_BEST[key]:7.0%} {'ok' if ratio <= THESIS_BEST[key] else 'NOT MET'}")
     held = report.get("held_out", {})
-    if held:
+    if "error_held_out" in held:
         print(f"held out ({held['held_out']}): {held['error_held_out']} vs nominal {held['error_nominal']}, improves: {held['improves']}")
+    each = held.get("each_speed")
+    if each:
+        print(f"held out ({each['held_out']}): weave error {each['weave_error_held_out']:.3f} vs nominal "
+              f"{each['weave_error_nominal']:.3f} rad/s, improves: {each['improves']}")
 
 
 if __name__ == "__main__":

@@ -25,13 +25,14 @@ from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.signal import lfilter, ss2tf
 
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
 from .effects import Perturbation, plant_state_space
 
 __all__ = ["MOTOR_SCOPES", "FORK_RATE_SOURCES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response",
-           "free_response", "observed_start"]
+           "free_response", "forced_response", "observed_start"]
 
 #: what a motor torque factor scales: the whole command, or everything but the SIL torque
 MOTOR_SCOPES: tuple[str, ...] = ("all", "except_sil")
@@ -269,3 +270,26 @@ def observed_start(loop: SampledLoop, z_logged: NDArray[np.float64], unknown: Se
     b, *_ = np.linalg.lstsq(resp[:, 1:], y - resp[:, 0], rcond=None)
     z[idx] += b
     return z
+
+
+def forced_response(loop: SampledLoop, hand_torque: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Measured lean rate and fork angle of the loop driven from rest by a hand-torque record.
+
+    Parameters
+    ----------
+    loop : SampledLoop
+    hand_torque : ndarray (m,)
+        Measured hand torque per sample, N m.
+
+    Returns
+    -------
+    ndarray (2, m)
+        Lean rate (rad/s) and fork angle (rad) at each sample.
+    """
+    u = np.asarray(hand_torque, dtype=float)
+    out = np.empty((2, u.size))
+    # the loop is linear: push the whole record through its two transfer functions at C speed
+    for row in range(2):
+        num, den = ss2tf(loop.M, loop.N[:, None], loop.C[row:row + 1], np.zeros((1, 1)))
+        out[row] = lfilter(num[0], den, u)
+    return out

@@ -58,6 +58,10 @@ class BodeObservation:
     file: str
     #: standard errors of the two gains from the sine fit, dB
     gain_db_std: float = float("nan")
+    #: the window's rows, and the measured hand torque from the recording's first row to the
+    #: window's end (N m): the model is driven with it to predict the window like for like
+    window: tuple[int, int] = (0, 0)
+    hand_torque: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -172,7 +176,8 @@ def collect_observations(experiment: Experiment, analysis: ExperimentAnalysis | 
                 std = float(np.hypot(entry.get("lean_rate_db_std", np.nan), entry.get("fork_angle_db_std", np.nan)) / np.sqrt(2))
                 bode.append(BodeObservation(ctl, float(trial.speed_mps), float(entry["frequency_hz"]),
                                             float(entry["lean_rate_db"]), float(entry["fork_angle_db"]), amp,
-                                            result.file, std))
+                                            result.file, std, (window.start, window.stop),
+                                            tuple(float(x) for x in rec["hand_torque"][:window.stop])))
     groups_s: dict[Any, list[float]] = {}
     groups_w: dict[Any, list[float]] = {}
     for o in weave:

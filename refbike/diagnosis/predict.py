@@ -20,9 +20,10 @@ from numpy.typing import NDArray
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
+from refbike.trials.frequency_response import sine_fit_response
 from refbike.trials.weave_fit import fit_weave
 
-from .discrete import discrete_bode, discrete_weave, free_response, observed_start, sampled_loop
+from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
 from .effects import EffectLoop, Perturbation
 from .observations import Observations
 
@@ -164,10 +165,17 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
     window's length; it is fitted with the recordings' estimator. So the prediction sees the same
     mix of modes, window and estimator as the recording.
 
+    The Bode gains get the same treatment: the loop is driven from rest by the trial's own
+    measured hand torque and the window's gains are taken with the recordings' sine fit, so a
+    window that still holds a start transient, or a hand torque that is not a clean sine, is
+    predicted as it was measured; the bias is that minus the steady-state gain.
+
     Returns
     -------
-    ndarray, shape (n_weave,), complex
-        sigma and omega bias (1/s); 0 where the model's response could not be fitted.
+    ndarray, shape (n_weave + n_bode,), complex
+        Per weave observation the sigma and omega bias (1/s), then per Bode observation the
+        lean-rate and fork-angle gain bias (dB) as real and imaginary parts; 0 where the model's
+        response could not be fitted or the observation carries no input record.
     """
     weave_cond, _ = _conditions(obs)
     bias = np.zeros(len(obs.weave), dtype=complex)
@@ -202,7 +210,38 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
                     found[i] = complex(fit.sigma - lam.real, fit.omega - lam.imag)
             mean = np.mean(list(found.values())) if found else 0j
             bias[idx] = [found.get(i, mean) for i in idx] if hidden else mean
-    return bias
+    return np.concatenate([bias, _bode_bias(setting, model, obs)])
+
+
+def _bode_groups(model: Model, obs: Observations) -> dict[tuple[str, float, float], list[int]]:
+    """Bode observations per loop: controller, speed, and (with Coulomb friction, whose
+    equivalent damping differs per window) the window's steer-rate amplitude."""
+    groups: dict[tuple[str, float, float], list[int]] = {}
+    for i, o in enumerate(obs.bode):
+        amp_key = round(o.fork_rate_amplitude, 6) if model.coulomb > 0 else 0.0
+        groups.setdefault((o.controller, o.speed, amp_key), []).append(i)
+    return groups
+
+
+def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.complex128]:
+    """Window gain of the model driven by the recorded hand torque minus its steady-state gain, dB."""
+    out = np.zeros(len(obs.bode), dtype=complex)
+    for (ctl, v, amp), idx in _bode_groups(model, obs).items():
+        loop = _condition_loop(setting, model, ctl, v, [amp])
+        steady, _ = discrete_bode(loop, [obs.bode[i].frequency_hz for i in idx])
+        for j, i in enumerate(idx):
+            o = obs.bode[i]
+            a, b = o.window
+            if len(o.hand_torque) < b or b - a < 10:
+                continue
+            u = np.asarray(o.hand_torque)
+            y = forced_response(loop, u)
+            t = np.arange(a, b) / setting.rate_hz
+            lean = sine_fit_response(t, u[a:b], y[0, a:b], o.frequency_hz).gain_db
+            fork = sine_fit_response(t, u[a:b], y[1, a:b], o.frequency_hz).gain_db
+            if np.isfinite(lean) and np.isfinite(fork):
+                out[i] = complex(lean - steady[0, j], fork - steady[1, j])
+    return out
 
 
 def predict(setting: Setting, model: Model, obs: Observations, bias: NDArray[np.complex128] | None = None) -> Prediction:
@@ -219,22 +258,23 @@ def predict(setting: Setting, model: Model, obs: Observations, bias: NDArray[np.
             lam = discrete_weave(loop, near[v])
             sigma[idx] = lam.real
             omega[idx] = lam.imag
+    bode_bias = None
     if bias is not None:
-        sigma = sigma + bias.real
-        omega = omega + bias.imag
+        nw, nb = len(obs.weave), len(obs.bode)
+        sigma = sigma + bias[:nw].real
+        omega = omega + bias[:nw].imag
+        bode_bias = bias[nw:nw + nb] if bias.size == nw + nb else None
     lean = np.empty(len(obs.bode))
     fork = np.empty(len(obs.bode))
-    # one loop per controller and speed; Coulomb friction's equivalent damping differs per window
-    groups: dict[tuple[str, float, float], list[int]] = {}
-    for i, o in enumerate(obs.bode):
-        amp_key = round(o.fork_rate_amplitude, 6) if model.coulomb > 0 else 0.0
-        groups.setdefault((o.controller, o.speed, amp_key), []).append(i)
-    for (ctl, v, amp), idx in groups.items():
+    for (ctl, v, amp), idx in _bode_groups(model, obs).items():
         loop = _condition_loop(setting, model, ctl, v, [amp])
         freqs = np.array([obs.bode[i].frequency_hz for i in idx])
         gain, _ = discrete_bode(loop, freqs)
         lean[idx] = gain[0]
         fork[idx] = gain[1]
+    if bode_bias is not None:
+        lean = lean + bode_bias.real
+        fork = fork + bode_bias.imag
     speed_logged = model.perturbation.measured_speed(obs.speed_true)
     return Prediction(sigma, omega, lean, fork, np.asarray(speed_logged, dtype=float))
 

@@ -25,7 +25,7 @@ from .discrete import discrete_bode, discrete_weave, sampled_loop
 from .fitting import Component, FitResult, Hypothesis, fit_hypothesis, residuals, single_components
 from .localise import localise
 from .observations import Observations, collect_observations
-from .predict import Model, Prediction, Setting, estimator_bias, predict
+from .predict import Model, Prediction, Setting, error_measures, estimator_bias, predict
 
 __all__ = ["diagnose", "setting_from_experiment", "SIGNIFICANT_BIC", "AMBIGUOUS_BIC"]
 
@@ -217,19 +217,49 @@ def _subset(obs: Observations, weave: bool = True, bode: bool = True) -> Observa
 
 
 def _held_out(setting: Setting, obs: Observations, fit: FitResult, nominal: FitResult, use_speed: bool) -> dict[str, Any]:
-    """Refit without the Bode trials and predict them; compare with the nominal model."""
-    if not obs.bode or not obs.weave or not fit.hypothesis.n_parameters:
-        return {}
-    train = _subset(obs, bode=False)
-    refit = fit_hypothesis(setting, train, fit.hypothesis, use_speed=use_speed, start=fit.x)
-    pred = predict(setting, refit.hypothesis.model(refit.x), obs)
-    from .predict import error_measures
+    """Check the winner on conditions it was not fitted to; compare with the nominal model.
 
-    held = {k: v for k, v in error_measures(obs, pred).items() if k.startswith("bode")}
-    nominal_held = {k: v for k, v in nominal.errors.items() if k.startswith("bode")}
-    improved = all(held[k] < nominal_held[k] for k in held)
-    return {"held_out": "bode trials", "refit_parameters": refit.effects(), "error_held_out": held,
-            "error_nominal": nominal_held, "improves": bool(improved)}
+    Two checks: refit without the Bode trials and predict them (``held_out`` = "bode trials";
+    a parameter that only the Bode trials determine, such as an encoder scale, is then free and
+    this check says little about it), and refit without each impulse speed in turn and predict
+    that speed's weave (``each_speed``).
+    """
+    k = fit.hypothesis.n_parameters
+    if not k or not (obs.weave or obs.bode):
+        return {}
+    out: dict[str, Any] = {}
+    model = fit.hypothesis.model(fit.x)
+    full_bias = estimator_bias(setting, model, obs)
+    nw = len(obs.weave)
+    if obs.bode and obs.weave:
+        train = _subset(obs, bode=False)
+        refit = fit_hypothesis(setting, train, fit.hypothesis, bias=full_bias[:nw], use_speed=use_speed, start=fit.x)
+        refit_model = refit.hypothesis.model(refit.x)
+        pred = predict(setting, refit_model, obs, estimator_bias(setting, refit_model, obs))
+        held = {key: v for key, v in error_measures(obs, pred).items() if key.startswith("bode")}
+        nominal_held = {key: v for key, v in nominal.errors.items() if key.startswith("bode")}
+        out.update({"held_out": "bode trials", "refit_parameters": refit.effects(), "error_held_out": held,
+                    "error_nominal": nominal_held, "improves": bool(all(held[key] < nominal_held[key] for key in held))})
+    speeds = sorted({o.speed for o in obs.weave})
+    if len(speeds) >= 3:
+        held_err: list[float] = []
+        nominal_err: list[float] = []
+        for v in speeds:
+            keep = [i for i, o in enumerate(obs.weave) if o.speed != v]
+            test = [i for i, o in enumerate(obs.weave) if o.speed == v]
+            train = dataclasses.replace(obs, weave=tuple(obs.weave[i] for i in keep))
+            bias = np.concatenate([full_bias[keep], full_bias[nw:]])
+            refit = fit_hypothesis(setting, train, fit.hypothesis, bias=bias, use_speed=use_speed, start=fit.x)
+            pred = predict(setting, refit.hypothesis.model(refit.x), obs, full_bias)
+            for i in test:
+                o = obs.weave[i]
+                held_err += [abs(o.sigma - pred.sigma[i]), abs(o.omega - pred.omega[i])]
+                nominal_err += [abs(o.sigma - nominal.prediction.sigma[i]), abs(o.omega - nominal.prediction.omega[i])]
+        out["each_speed"] = {"held_out": "each impulse speed in turn", "speeds": speeds,
+                             "weave_error_held_out": float(np.mean(held_err)),
+                             "weave_error_nominal": float(np.mean(nominal_err)),
+                             "improves": bool(np.mean(held_err) < np.mean(nominal_err))}
+    return out
 
 
 def diagnose(experiment: Experiment, analysis: ExperimentAnalysis | None = None, *, progress: Progress | None = None,

@@ -37,3 +37,26 @@ def test_observer_recovers_the_tyre_ringing(thesis_plant, sil_only) -> None:
     # without the lean rate nothing is fitted, and the ringing is missed
     rest = observed_start(loop, logged, unknown, np.array([]))
     assert np.max(np.abs(free_response(loop, rest, 100) - measured)) > 0.02 * np.max(np.abs(measured))
+
+
+def test_bode_prediction_is_like_for_like_with_a_start_transient(thesis_plant, matching) -> None:
+    # a sine trial analysed from 0.5 s on still holds the weave's start transient: driven by the
+    # trial's own hand torque, the model predicts the window's gains as measured; the
+    # steady-state gain alone is off by more than the test's tolerance
+    from refbike.diagnosis.observations import BodeObservation, Observations
+    from refbike.diagnosis.predict import Model, Setting, estimator_bias, predict
+    from refbike.diagnosis.simulate import QUIET, sine_trial
+    from refbike.trials.frequency_response import sine_fit_response
+
+    f = 1.5
+    rec = sine_trial(thesis_plant, matching, 4.0, f, noise=QUIET, settle_s=0.5, periods=4)
+    a, b = 50, rec.n_rows
+    t = rec.time()[a:b]
+    gains = [sine_fit_response(t, rec["hand_torque"][a:b], rec[c][a:b], f).gain_db for c in ("lean_rate", "fork_angle")]
+    o = BodeObservation("mm", 4.0, f, gains[0], gains[1], 0.3, "sine", 0.01, (a, b), tuple(rec["hand_torque"][:b]))
+    obs = Observations((), (o,), np.array([4.0]), np.array([4.0]), {"sigma": 0.1, "omega": 0.1, "bode_db": 0.25, "speed": 0.01})
+    setting = Setting(thesis_plant, {"mm": matching}, fork_rate="exact")
+    steady = predict(setting, Model(), obs)
+    like = predict(setting, Model(), obs, estimator_bias(setting, Model(), obs))
+    assert abs(like.lean_rate_db[0] - gains[0]) < 0.01 and abs(like.fork_angle_db[0] - gains[1]) < 0.01
+    assert max(abs(steady.lean_rate_db[0] - gains[0]), abs(steady.fork_angle_db[0] - gains[1])) > 0.1
