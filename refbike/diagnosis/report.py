@@ -122,6 +122,9 @@ def _explain(fit: FitResult, nominal: FitResult) -> str:
             parts.append(f"a speed sensor reading {p['slope']:.4g} v {p['offset']:+.3g} m/s, so the gains are scheduled on the wrong speed")
         elif name == "control_delay":
             parts.append(f"a control delay of {1000 * p['tau']:.3g} ms")
+        elif name == "tire_lateral_slip":
+            parts.append(f"tyres that slip sideways (relaxation length {p['relaxation_length']:.3g} m, cornering "
+                         f"stiffness {p['cornering_stiffness']:.3g} per rad of slip, i.e. {p['cornering_stiffness'] * math.pi / 180:.3g} per degree)")
         elif name == "parameter_error":
             (k, v), = p.items()
             parts.append(f"{k} = {v:.4g} instead of {nominal.extra['nominal_values'][k]:.4g}")

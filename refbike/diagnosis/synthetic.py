@@ -30,7 +30,9 @@ __all__ = ["SyntheticExperiment", "generate_experiment", "random_effect", "BLIND
 #: the thesis's matching design (manifest form)
 THESIS_MATCHING: Mapping[str, Any] = {"changed": {"c": 0.0763}, "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"],
                                       "solve_at": "each_speed"}
-#: effects :func:`random_effect` draws from (those both models can apply)
+#: effects :func:`random_effect` draws from their priors; tyre slip is left out because its literature
+#: prior (0.175-0.3 m) makes this rig's SIL loop diverge at 1.5 m/s: :data:`refbike.diagnosis.blind.BLIND_CASES`
+#: draws it from the lengths the trials can run with
 BLIND_EFFECTS: tuple[str, ...] = ("steer_viscous_friction", "steer_coulomb_friction", "motor_torque_gain",
                                   "fork_encoder_scale", "lean_rate_gyro_scale", "speed_sensor_calibration",
                                   "control_delay", "parameter_error")
