@@ -187,6 +187,7 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
             idx = weave_cond[(ctl, v)]
             loop = _condition_loop(setting, model, ctl, v, [obs.weave[i].fork_rate_amplitude for i in idx])
             lam = discrete_weave(loop, near[v])
+            modes = _oscillatory_modes(loop)
             nx = loop.n_plant
             hidden = nx > 4  # the log lacks the tyre states: observe them from each window
             # without hidden states, a few representative windows per condition (first, middle,
@@ -206,11 +207,28 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
                     z = observed_start(loop, z, [3, *range(4, nx)], np.asarray(o.lean_rate))
                 q = free_response(loop, z, o.window_rows)
                 fit = fit_weave(np.arange(q.size) / setting.rate_hz, q, method=method)
-                if fit.accepted and abs(fit.omega - lam.imag) < (0.5 if hidden else 0.3) * abs(lam.imag):
+                if fit.accepted and _nearest_mode(complex(fit.sigma, fit.omega), lam, modes):
                     found[i] = complex(fit.sigma - lam.real, fit.omega - lam.imag)
             mean = np.mean(list(found.values())) if found else 0j
             bias[idx] = [found.get(i, mean) for i in idx] if hidden else mean
     return np.concatenate([bias, _bode_bias(setting, model, obs)])
+
+
+def _oscillatory_modes(loop: Any) -> NDArray[np.complex128]:
+    """The loop's s-plane eigenvalues with a frequency (upper half plane), 1/s."""
+    mu = np.linalg.eigvals(loop.M)
+    mu = mu[np.abs(mu) > 1e-12]
+    s = np.log(mu.astype(complex)) / loop.T
+    return s[s.imag > 0.1]
+
+
+def _nearest_mode(fit: complex, weave: complex, modes: NDArray[np.complex128]) -> bool:
+    """Whether a fitted eigenvalue belongs to the weave: nearer to it than to any other
+    oscillatory mode (a heavily damped weave can be fitted 30 % off in frequency over 1 s)."""
+    if fit.imag <= 0:
+        return False
+    others = modes[np.abs(modes - weave) > 1e-9]
+    return bool(others.size == 0 or abs(fit - weave) < np.min(np.abs(others - fit)))
 
 
 def _bode_groups(model: Model, obs: Observations) -> dict[tuple[str, float, float], list[int]]:

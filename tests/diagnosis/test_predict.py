@@ -60,3 +60,13 @@ def test_bode_prediction_is_like_for_like_with_a_start_transient(thesis_plant, m
     like = predict(setting, Model(), obs, estimator_bias(setting, Model(), obs))
     assert abs(like.lean_rate_db[0] - gains[0]) < 0.01 and abs(like.fork_angle_db[0] - gains[1]) < 0.01
     assert max(abs(steady.lean_rate_db[0] - gains[0]), abs(steady.fork_angle_db[0] - gains[1])) > 0.1
+
+
+def test_weave_fit_is_kept_when_nearer_the_weave_than_any_other_mode() -> None:
+    from refbike.diagnosis.predict import _nearest_mode
+    weave, other = complex(-3.7, 4.1), complex(-8.0, 40.0)
+    modes = np.array([weave, other])
+    # a heavily damped weave fitted over 1 s: 30 % off in frequency, still the weave
+    assert _nearest_mode(complex(-2.4, 5.4), weave, modes)
+    assert not _nearest_mode(complex(-6.0, 35.0), weave, modes)
+    assert not _nearest_mode(complex(-2.0, -1.0), weave, modes)
