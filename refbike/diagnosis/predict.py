@@ -223,12 +223,13 @@ def _oscillatory_modes(loop: Any) -> NDArray[np.complex128]:
 
 
 def _nearest_mode(fit: complex, weave: complex, modes: NDArray[np.complex128]) -> bool:
-    """Whether a fitted eigenvalue belongs to the weave: nearer to it than to any other
-    oscillatory mode (a heavily damped weave can be fitted 30 % off in frequency over 1 s)."""
+    """Whether a fitted eigenvalue belongs to the weave: its frequency is nearer the weave's than
+    any other oscillatory mode's. Frequency only: over 1 s a heavily damped weave is fitted up to
+    30 % off in frequency, and its damping can be off by more than its distance to a slow mode."""
     if fit.imag <= 0:
         return False
     others = modes[np.abs(modes - weave) > 1e-9]
-    return bool(others.size == 0 or abs(fit - weave) < np.min(np.abs(others - fit)))
+    return bool(others.size == 0 or abs(fit.imag - weave.imag) < np.min(np.abs(others.imag - fit.imag)))
 
 
 def _bode_groups(model: Model, obs: Observations) -> dict[tuple[str, float, float], list[int]]:

@@ -64,9 +64,11 @@ def test_bode_prediction_is_like_for_like_with_a_start_transient(thesis_plant, m
 
 def test_weave_fit_is_kept_when_nearer_the_weave_than_any_other_mode() -> None:
     from refbike.diagnosis.predict import _nearest_mode
-    weave, other = complex(-3.7, 4.1), complex(-8.0, 40.0)
-    modes = np.array([weave, other])
+    weave, fast, slow = complex(-3.7, 4.1), complex(-8.0, 40.0), complex(-1.0, 0.5)
+    modes = np.array([weave, fast, slow])
     # a heavily damped weave fitted over 1 s: 30 % off in frequency, still the weave
     assert _nearest_mode(complex(-2.4, 5.4), weave, modes)
+    # its damping fitted far off (nearer the slow mode in the plane), its frequency the weave's
+    assert _nearest_mode(complex(-1.2, 4.0), complex(-4.7, 4.8), np.array([complex(-4.7, 4.8), complex(-1.5, 2.2)]))
     assert not _nearest_mode(complex(-6.0, 35.0), weave, modes)
     assert not _nearest_mode(complex(-2.0, -1.0), weave, modes)
