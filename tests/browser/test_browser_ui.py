@@ -125,6 +125,7 @@ def _csrf(pg):
     return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
 
 
+@pytest.mark.skipif(not (THESIS_DATA / "impulse").exists(), reason=f"{THESIS_DATA} is not present")
 def test_upload_recording_trial_view_and_review(page, server, tmp_path):
     login(page, server)
     page.goto("/#/trials")

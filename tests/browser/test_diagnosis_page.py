@@ -22,6 +22,7 @@ def _traces(pg, div):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not (THESIS_DATA / "impulse").exists(), reason=f"{THESIS_DATA} is not present")
 def test_diagnosis_shows_trials_against_nominal_and_best(page, server):
     login(page, server)
     page.goto("/#/trials")
