@@ -104,40 +104,39 @@ def test_detected_eigenvalues_agree_with_hand_windows(experiment, recordings, de
     assert agree / total >= 0.8, f"only {agree}/{total} agree"
 
 
-def test_simulated_pushes_are_found():
-    fs, n = 100.0, 3000
-    rng = np.random.default_rng(4)
+PUSH_ROWS = [500, 1500, 2500]
+
+
+def _pushed_recording(seed: int, ring_amplitude: float = 0.0, fs: float = 100.0, n: int = 3000):
+    """Lean rate and lateral acceleration with three 0.15 s pushes ending at ``PUSH_ROWS``, each
+    followed by a weave response; ``ring_amplitude`` adds a 14 Hz ringing under the push."""
+    rng = np.random.default_rng(seed)
     acc = rng.normal(0, 0.3, n)
     q = rng.normal(0, 0.014, n)
-    starts = [500, 1500, 2500]
     t = np.arange(200) / fs
-    for s in starts:
+    k = np.arange(15)
+    for s in PUSH_ROWS:
         acc[s - 15:s] += 4.0
-        q[s - 15:s] += np.linspace(0, 0.6, 15)
+        q[s - 15:s] += np.linspace(0, 0.6, 15) + ring_amplitude * np.sin(2 * np.pi * 14 * k / fs)
         q[s:s + 200] += weave_model(t, -2.0, 7.5, 0.0, 0.0, 0.6)
-    found = detect_impulses(q, acc, fs)
+    return q, acc
+
+
+def test_simulated_pushes_are_found():
+    q, acc = _pushed_recording(4)
+    found = detect_impulses(q, acc, 100.0)
     assert len(found) == 3
-    assert all(abs(w.start - s) <= 3 for w, s in zip(found, starts))
+    assert all(abs(w.start - s) <= 3 for w, s in zip(found, PUSH_ROWS))
     assert all(w.quality > 0.9 for w in found)
 
 
 def test_window_starts_after_the_push_when_a_fast_mode_rings():
     # a 14 Hz mode rings on top of the push: its first peak comes while the push still acts, and
     # a free response may only start once the push is over (row s)
-    fs, n = 100.0, 3000
-    rng = np.random.default_rng(5)
-    acc = rng.normal(0, 0.3, n)
-    q = rng.normal(0, 0.014, n)
-    starts = [500, 1500, 2500]
-    t = np.arange(200) / fs
-    for s in starts:
-        k = np.arange(15)
-        acc[s - 15:s] += 4.0
-        q[s - 15:s] += np.linspace(0, 0.6, 15) + 0.15 * np.sin(2 * np.pi * 14 * k / fs)
-        q[s:s + 200] += weave_model(t, -2.0, 7.5, 0.0, 0.0, 0.6)
-    found = detect_impulses(q, acc, fs, min_quality=0)
+    q, acc = _pushed_recording(5, ring_amplitude=0.15)
+    found = detect_impulses(q, acc, 100.0, min_quality=0)
     assert len(found) == 3
-    assert all(0 <= w.start - s <= 3 for w, s in zip(found, starts)), [w.start for w in found]
+    assert all(0 <= w.start - s <= 3 for w, s in zip(found, PUSH_ROWS)), [w.start for w in found]
 
 
 def _protocol_recording(rng, pushes, fs=100.0, n=6000):
