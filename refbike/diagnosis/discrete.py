@@ -272,24 +272,21 @@ def observed_start(loop: SampledLoop, z_logged: NDArray[np.float64], unknown: Se
     return z
 
 
-def forced_response(loop: SampledLoop, hand_torque: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Measured lean rate and fork angle of the loop driven from rest by a hand-torque record.
+def forced_response(loop: SampledLoop, hand_torques: Sequence[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
+    """Measured lean rate and fork angle of the loop driven from rest by hand-torque records.
 
     Parameters
     ----------
     loop : SampledLoop
-    hand_torque : ndarray (m,)
-        Measured hand torque per sample, N m.
+    hand_torques : sequence of ndarray (m_i,)
+        Measured hand torque per sample, N m, one record per trial (the loop's transfer
+        functions are built once for all of them).
 
     Returns
     -------
-    ndarray (2, m)
-        Lean rate (rad/s) and fork angle (rad) at each sample.
+    list of ndarray (2, m_i)
+        Lean rate (rad/s) and fork angle (rad) at each sample of each record.
     """
-    u = np.asarray(hand_torque, dtype=float)
-    out = np.empty((2, u.size))
-    # the loop is linear: push the whole record through its two transfer functions at C speed
-    for row in range(2):
-        num, den = ss2tf(loop.M, loop.N[:, None], loop.C[row:row + 1], np.zeros((1, 1)))
-        out[row] = lfilter(num[0], den, u)
-    return out
+    # the loop is linear: push each record through its two transfer functions at C speed
+    tfs = [ss2tf(loop.M, loop.N[:, None], loop.C[row:row + 1], np.zeros((1, 1))) for row in range(2)]
+    return [np.stack([lfilter(num[0], den, np.asarray(u, dtype=float)) for num, den in tfs]) for u in hand_torques]

@@ -248,13 +248,13 @@ def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.
     for (ctl, v, amp), idx in _bode_groups(model, obs).items():
         loop = _condition_loop(setting, model, ctl, v, [amp])
         steady, _ = discrete_bode(loop, [obs.bode[i].frequency_hz for i in idx])
-        for j, i in enumerate(idx):
+        usable = [(j, i) for j, i in enumerate(idx)
+                  if len(obs.bode[i].hand_torque) >= obs.bode[i].window[1] and obs.bode[i].window[1] - obs.bode[i].window[0] >= 10]
+        responses = forced_response(loop, [obs.bode[i].hand_torque for _, i in usable])
+        for (j, i), y in zip(usable, responses):
             o = obs.bode[i]
             a, b = o.window
-            if len(o.hand_torque) < b or b - a < 10:
-                continue
             u = np.asarray(o.hand_torque)
-            y = forced_response(loop, u)
             t = np.arange(a, b) / setting.rate_hz
             lean = sine_fit_response(t, u[a:b], y[0, a:b], o.frequency_hz).gain_db
             fork = sine_fit_response(t, u[a:b], y[1, a:b], o.frequency_hz).gain_db
