@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Literal
+from typing import Callable, Literal
 
 from fastapi import APIRouter, Response
 from sqlalchemy import select
@@ -46,24 +46,15 @@ def list_tables(_: Reader, db: SessionDep) -> list[dict]:
              responses={200: {"description": "An identical table is already stored", "model": GainTableOut}})
 def create_table(body: GainTableIn, user: DesignerUser, db: SessionDep, response: Response) -> dict:
     _validate(body)
-    speeds = [float(v) for v in body.speeds]
-    F = [[float(x) for x in row] for row in body.F_total]
-    G = [[float(x) for x in row] for row in body.G]
-    digest = gain_table_hash(speeds, F, G)
-    existing = db.scalar(select(GainTable).where(GainTable.content_hash == digest))
-    if existing is not None:
-        response.status_code = 200
-        return gain_table_out(existing)
-    design_rev_id = None
-    if body.design_id is not None:
-        design_rev_id = repo.design_revision(db, body.design_id, body.design_version).id
-    elif body.design_version is not None:
-        raise Problem(422, "Invalid request", "design_version needs design_id", "design_version")
-    row = GainTable(name=body.name, content_hash=digest, design_revision_id=design_rev_id, speeds=speeds, F_total=F, G=G,
-                    notes=body.notes, created_by=user.id)
-    db.add(row)
-    db.commit()
-    return gain_table_out(db.get(GainTable, row.id))
+
+    def design_revision_id() -> int | None:
+        if body.design_id is not None:
+            return repo.design_revision(db, body.design_id, body.design_version).id
+        if body.design_version is not None:
+            raise Problem(422, "Invalid request", "design_version needs design_id", "design_version")
+        return None
+
+    return _store(db, response, user.id, body.name, body.speeds, body.F_total, body.G, body.notes, design_revision_id)
 
 
 @router.post("/from-design", response_model=GainTableOut, status_code=201,
@@ -81,18 +72,29 @@ def create_table_from_design(body: GainTableFromDesignIn, user: DesignerUser, db
         raise Problem(422, "Design not matchable", str(exc), "design_id") from None
     except ValueError as exc:
         raise Problem(422, "Invalid request", str(exc), "tolerance") from None
-    speeds = [float(v) for v in numbers.speeds]
-    F = [[float(x) for x in row] for row in numbers.F_total]
-    G = [[float(x) for x in row] for row in numbers.G]
+    note = (f"computed from design {body.design_id} v{rev.version}: weave within {numbers.weave_error_bound:.2%} of the exact "
+            f"gains over {body.v_min:g}-{body.v_max:g} m/s")
+    return _store(db, response, user.id, body.name, numbers.speeds, numbers.F_total, numbers.G,
+                  "\n".join(filter(None, [note, body.notes])), lambda: rev.id)
+
+
+def _store(db, response: Response, user_id: int, name: str, speeds, F_total, G, notes: str | None,
+           design_revision_id: Callable[[], int | None]) -> dict:
+    """Store a gain table, or answer 200 with the identical one already stored.
+
+    Tables are immutable and identified by their content hash, so the same numbers twice give the
+    stored table back; ``design_revision_id`` is asked only for a new table.
+    """
+    speeds = [float(v) for v in speeds]
+    F = [[float(x) for x in row] for row in F_total]
+    G = [[float(x) for x in row] for row in G]
     digest = gain_table_hash(speeds, F, G)
     existing = db.scalar(select(GainTable).where(GainTable.content_hash == digest))
     if existing is not None:
         response.status_code = 200
         return gain_table_out(existing)
-    note = (f"computed from design {body.design_id} v{rev.version}: weave within {numbers.weave_error_bound:.2%} of the exact "
-            f"gains over {body.v_min:g}-{body.v_max:g} m/s")
-    row = GainTable(name=body.name, content_hash=digest, design_revision_id=rev.id, speeds=speeds, F_total=F, G=G,
-                    notes="\n".join(filter(None, [note, body.notes])), created_by=user.id)
+    row = GainTable(name=name, content_hash=digest, design_revision_id=design_revision_id(), speeds=speeds, F_total=F,
+                    G=G, notes=notes, created_by=user_id)
     db.add(row)
     db.commit()
     return gain_table_out(db.get(GainTable, row.id))
