@@ -134,9 +134,15 @@ def detect_impulses(lean_rate: ArrayLike, y_acceleration: ArrayLike, sample_rate
         while i + 1 < seg.size and seg[i + 1] >= seg[i]:
             i += 1
         # a fast mode (tyre, steer) can ring while the push still acts: a free response starts
-        # only once the push is over, so pass peaks that come before its end (the run's end
-        # less the smoothing's reach)
-        while start + i < stop - smooth_n // 2 and i + 1 < seg.size:
+        # only once the push is over, so pass peaks that come before its end. A push well above
+        # the threshold ends where its threshold run does, less the smoothing's reach; a push
+        # barely above it has a run shorter than itself, and ends where the smoothed push falls
+        # through half its height (for a box smoothing, the push's last sample)
+        reach = sign * acc_s[start:min(stop + smooth_n, q.size)]
+        push_end = stop - smooth_n // 2
+        if reach.max() < 2 * _PUSH_ACCEL:
+            push_end = max(push_end, start + int(np.flatnonzero(reach >= 0.5 * reach.max())[-1]) + 1)
+        while start + i < push_end and i + 1 < seg.size:
             while i + 1 < seg.size and seg[i + 1] < seg[i]:
                 i += 1
             while i + 1 < seg.size and seg[i + 1] >= seg[i]:

@@ -139,6 +139,24 @@ def test_window_starts_after_the_push_when_a_fast_mode_rings():
     assert all(0 <= w.start - s <= 3 for w, s in zip(found, PUSH_ROWS)), [w.start for w in found]
 
 
+def test_window_starts_after_a_push_barely_above_the_threshold():
+    # a square push of 2 m/s^2 against the 1.5 m/s^2 threshold (as a simulator writes it): its
+    # smoothed threshold run ends three samples before the push does, and a fast mode peaks two
+    # samples before the push's end. The window must not start under the push (it did, 2 rows early)
+    rng = np.random.default_rng(6)
+    n, fs = 3000, 100.0
+    acc = np.zeros(n)
+    q = rng.normal(0, 0.014, n)
+    t = np.arange(200) / fs
+    for s in PUSH_ROWS:
+        acc[s - 10:s] = 2.0
+        q[s - 10:s] += np.array([0.1, 0.2, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.75, 0.5])
+        q[s:s + 200] += weave_model(t, -2.0, 7.5, 0.0, 0.0, 0.6)
+    found = detect_impulses(q, acc, fs, min_quality=0)
+    assert len(found) == 3
+    assert all(0 <= w.start - s <= 3 for w, s in zip(found, PUSH_ROWS)), [w.start for w in found]
+
+
 def _protocol_recording(rng, pushes, fs=100.0, n=6000):
     """Lean rate, lateral and fore-aft acceleration with pushes ``(row, amplitude, marker)``."""
     acc = rng.normal(0, 0.3, n)
