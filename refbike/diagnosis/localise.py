@@ -1,7 +1,7 @@
 """Where the recordings and the model disagree, in plain statements.
 
-Per observable (weave real and imaginary part against speed; lean-rate gain, fork-angle gain
-and their ratio against frequency; the on-minus-off difference of each) the residuals of a
+Per observable (weave real and imaginary part against speed; lean-rate gain, fork-angle gain,
+their ratio and the two phases against frequency; the on-minus-off difference of each) the residuals of a
 condition are averaged and standardised by the trial-to-trial scatter (``z = mean / (s / sqrt n)``);
 runs of neighbouring conditions with ``|z| >= threshold`` become one statement with its range,
 mean size and largest z.
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .observations import Observations
+from .observations import SCATTER_FLOOR, Observations, wrap_deg
 from .predict import Prediction
 
 __all__ = ["localise", "Z_THRESHOLD"]
@@ -27,6 +27,13 @@ def _condition_means(keys: list[float], values: np.ndarray) -> tuple[np.ndarray,
     means = np.array([values[np.round(ks, 2) == u].mean() for u in uniq])
     counts = np.array([np.sum(np.round(ks, 2) == u) for u in uniq])
     return uniq, means, counts
+
+
+def _scatter(sc: dict[str, float], name: str) -> float:
+    """Trial-to-trial scatter of an observable (rad/s, dB or deg)."""
+    if name.endswith("_phase"):
+        return sc.get("bode_deg", SCATTER_FLOOR["bode_deg"])
+    return sc["sigma"] if name == "weave_real" else sc["omega"] if name == "weave_imag" else sc["bode_db"]
 
 
 def _runs(where: np.ndarray, x: np.ndarray, mean: np.ndarray, z: np.ndarray, observable: str, controller: str,
@@ -56,8 +63,9 @@ def localise(obs: Observations, pred: Prediction, threshold: float = Z_THRESHOLD
     -------
     list of dict
         ``observable`` (``weave_real``, ``weave_imag``, ``lean_rate_gain``, ``fork_angle_gain``,
-        ``gain_ratio``, ``*_on_minus_off``), ``controller``, ``where`` (range and unit), ``size``
-        (mean observed - predicted, rad/s or dB) and ``z``.
+        ``gain_ratio``, ``lean_rate_phase``, ``fork_angle_phase``, ``*_on_minus_off``),
+        ``controller``, ``where`` (range and unit), ``size`` (mean observed - predicted, rad/s, dB
+        or deg) and ``z``.
     """
     sc = obs.scatter
     statements: list[dict[str, Any]] = []
@@ -77,15 +85,21 @@ def localise(obs: Observations, pred: Prediction, threshold: float = Z_THRESHOLD
             series["lean_rate_gain"] = _condition_means(freqs, lean)
             series["fork_angle_gain"] = _condition_means(freqs, fork)
             series["gain_ratio"] = _condition_means(freqs, lean - fork)
+            if pred.lean_rate_deg.size == len(obs.bode):
+                for name, measured, predicted in (("lean_rate_phase", [obs.bode[i].lean_rate_deg for i in b], pred.lean_rate_deg[b]),
+                                                  ("fork_angle_phase", [obs.bode[i].fork_angle_deg for i in b], pred.fork_angle_deg[b])):
+                    d = wrap_deg(np.asarray(measured) - predicted)
+                    if np.all(np.isfinite(d)):
+                        series[name] = _condition_means(freqs, d)
         per_ctl[ctl] = series
         for name, (x, mean, n) in series.items():
-            s = sc["sigma"] if name == "weave_real" else sc["omega"] if name == "weave_imag" else sc["bode_db"]
+            s = _scatter(sc, name)
             if name == "gain_ratio":
                 s = s * np.sqrt(2.0)
             unit = "m/s" if name.startswith("weave") else "Hz"
             statements += _runs(x, x, mean, mean / (s / np.sqrt(n)), name, ctl, unit, threshold)
     if {"sil", "mm"} <= set(per_ctl):
-        for name in ("weave_real", "weave_imag", "lean_rate_gain", "fork_angle_gain"):
+        for name in ("weave_real", "weave_imag", "lean_rate_gain", "fork_angle_gain", "lean_rate_phase", "fork_angle_phase"):
             if name not in per_ctl["sil"] or name not in per_ctl["mm"]:
                 continue
             x_off, m_off, n_off = per_ctl["sil"][name]
@@ -95,7 +109,7 @@ def localise(obs: Observations, pred: Prediction, threshold: float = Z_THRESHOLD
                 continue
             io, ii = np.searchsorted(x_off, common), np.searchsorted(x_on, common)
             diff = m_on[ii] - m_off[io]
-            s = sc["sigma"] if name == "weave_real" else sc["omega"] if name == "weave_imag" else sc["bode_db"]
+            s = _scatter(sc, name)
             se = s * np.sqrt(1 / n_on[ii] + 1 / n_off[io])
             unit = "m/s" if name.startswith("weave") else "Hz"
             statements += _runs(common, common, diff, diff / se, f"{name}_on_minus_off", "mm-sil", unit, threshold)

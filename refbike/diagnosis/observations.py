@@ -19,12 +19,15 @@ from refbike.trials.analysis import ExperimentAnalysis, analyse_experiment
 from refbike.trials.manifest import Experiment
 from refbike.trials.reader import read_recording
 
-__all__ = ["WeaveObservation", "BodeObservation", "Observations", "collect_observations"]
+__all__ = ["WeaveObservation", "BodeObservation", "Observations", "collect_observations", "wrap_deg"]
 
 #: a sine window whose output is less sinusoidal than this (share of variance) is not a Bode point
 MIN_COHERENCE = 0.5
-#: lower limits of the scatter (rad/s, rad/s, dB, m/s): no observation is trusted beyond these
-SCATTER_FLOOR = {"sigma": 0.1, "omega": 0.1, "bode_db": 0.25, "speed": 0.01}
+#: lower limits of the scatter (rad/s, rad/s, dB, deg, m/s): no observation is trusted beyond these. The
+#: phase floor is the gain floor in the same relative units (1 dB of gain ~ 6.6 deg of phase for a
+#: phasor error of a given size), so gains and phases weigh alike when both sit on their floors
+SCATTER_FLOOR = {"sigma": 0.1, "omega": 0.1, "bode_db": 0.25, "bode_deg": 0.25 * 180 / (20 * np.pi / np.log(10)),
+                 "speed": 0.01}
 
 
 @dataclass(frozen=True)
@@ -47,7 +50,8 @@ class WeaveObservation:
 
 @dataclass(frozen=True)
 class BodeObservation:
-    """Gains of one sine window, dB (lean rate re 1 rad/s/N m, fork angle re 1 rad/N m)."""
+    """Gains (dB; lean rate re 1 rad/s/N m, fork angle re 1 rad/N m) and phases (deg, output
+    relative to the measured hand torque) of one sine window."""
 
     controller: str
     speed: float
@@ -62,6 +66,9 @@ class BodeObservation:
     #: window's end (N m): the model is driven with it to predict the window like for like
     window: tuple[int, int] = (0, 0)
     hand_torque: tuple[float, ...] = ()
+    #: phases of the lean rate and the fork angle relative to the hand torque, deg (NaN: not measured)
+    lean_rate_deg: float = float("nan")
+    fork_angle_deg: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -74,7 +81,7 @@ class Observations:
     speed_true, speed_logged : ndarray
         Per window: manifest (treadmill) speed and mean logged sensor speed, m/s.
     scatter : dict of str to float
-        ``sigma``, ``omega`` (rad/s), ``bode_db`` (dB), ``speed`` (m/s).
+        ``sigma``, ``omega`` (rad/s), ``bode_db`` (dB), ``bode_deg`` (deg), ``speed`` (m/s).
     impulse_window_rows : int
         Typical impulse window length (rows), for like-for-like predictions.
     """
@@ -103,23 +110,36 @@ def _pooled_std(groups: dict[Any, list[float]]) -> float:
     return float(np.sqrt(ss / dof)) if dof else float("nan")
 
 
-def _bode_scatter(bode: tuple[BodeObservation, ...]) -> float:
-    """Trial-to-trial spread of Bode gains (dB).
+def wrap_deg(x: Any) -> Any:
+    """Angles wrapped to [-180, 180) deg."""
+    return (np.asarray(x, dtype=float) + 180.0) % 360.0 - 180.0
+
+
+def _bode_scatter(bode: tuple[BodeObservation, ...], phase: bool = False) -> float:
+    """Trial-to-trial spread of Bode gains (dB) or, with ``phase``, phases (deg).
 
     Windows of the same file are repeated measurements at one frequency: their robust pooled
-    spread is used when there are any; otherwise the sine fits' own standard errors.
+    spread is used when there are any; otherwise the sine fits' own standard errors (a phasor
+    error of relative size e moves the gain by 8.69 e dB and the phase by 57.3 e deg).
     """
     groups: dict[Any, list[float]] = {}
     for o in bode:
-        groups.setdefault((o.file, "lean"), []).append(o.lean_rate_db)
-        groups.setdefault((o.file, "fork"), []).append(o.fork_angle_db)
+        if phase:
+            if np.isfinite(o.lean_rate_deg) and np.isfinite(o.fork_angle_deg):
+                # unwrapped about the file's first window, so a spread across +-180 deg is not 360
+                first = next(b for b in bode if b.file == o.file)
+                groups.setdefault((o.file, "lean"), []).append(first.lean_rate_deg + float(wrap_deg(o.lean_rate_deg - first.lean_rate_deg)))
+                groups.setdefault((o.file, "fork"), []).append(first.fork_angle_deg + float(wrap_deg(o.fork_angle_deg - first.fork_angle_deg)))
+        else:
+            groups.setdefault((o.file, "lean"), []).append(o.lean_rate_db)
+            groups.setdefault((o.file, "fork"), []).append(o.fork_angle_db)
     # robust pooling: one transient window in a file must not inflate everyone's scatter
     devs = [d for v in groups.values() if len(v) >= 2
             for d in (np.asarray(v) - np.median(v)) * np.sqrt(len(v) / (len(v) - 1))]
     if len(devs) >= 4:
         return float(1.4826 * np.median(np.abs(devs)))
     # no repeated windows: the sine fits' own standard errors (RMS), i.e. the measurement noise
-    stds = np.array([o.gain_db_std for o in bode])
+    stds = np.array([o.gain_db_std for o in bode]) * (180 / np.pi / (20 / np.log(10)) if phase else 1.0)
     stds = stds[np.isfinite(stds)]
     return float(np.sqrt(np.mean(stds**2))) if stds.size else float("nan")
 
@@ -177,7 +197,9 @@ def collect_observations(experiment: Experiment, analysis: ExperimentAnalysis | 
                 bode.append(BodeObservation(ctl, float(trial.speed_mps), float(entry["frequency_hz"]),
                                             float(entry["lean_rate_db"]), float(entry["fork_angle_db"]), amp,
                                             result.file, std, (window.start, window.stop),
-                                            tuple(float(x) for x in rec["hand_torque"][:window.stop])))
+                                            tuple(float(x) for x in rec["hand_torque"][:window.stop]),
+                                            float(entry.get("lean_rate_phase_deg", np.nan)),
+                                            float(entry.get("fork_angle_phase_deg", np.nan))))
     groups_s: dict[Any, list[float]] = {}
     groups_w: dict[Any, list[float]] = {}
     for o in weave:
@@ -188,7 +210,7 @@ def collect_observations(experiment: Experiment, analysis: ExperimentAnalysis | 
     for a, b in zip(vt, vl):
         speed_groups.setdefault(a, []).append(b)
     raw = {"sigma": _pooled_std(groups_s), "omega": _pooled_std(groups_w), "bode_db": _bode_scatter(tuple(bode)),
-           "speed": _pooled_std(speed_groups)}
+           "bode_deg": _bode_scatter(tuple(bode), phase=True), "speed": _pooled_std(speed_groups)}
     scatter = {k: float(max(v, SCATTER_FLOOR[k])) if np.isfinite(v) else SCATTER_FLOOR[k] * 4 for k, v in raw.items()}
     return Observations(tuple(weave), tuple(bode), vt, vl, scatter,
                         int(np.median(rows)) if rows else 100, rejected, {"raw_scatter": raw})

@@ -25,7 +25,7 @@ from refbike.trials.weave_fit import fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
 from .effects import EffectLoop, Perturbation
-from .observations import Observations
+from .observations import Observations, wrap_deg
 
 __all__ = ["CachedController", "Setting", "Model", "Prediction", "predict", "estimator_bias", "error_measures"]
 
@@ -106,13 +106,16 @@ class Model:
 
 @dataclass(frozen=True)
 class Prediction:
-    """Predicted values aligned with the observations (weave: sigma, omega; bode: lean, fork dB)."""
+    """Predicted values aligned with the observations (weave: sigma, omega 1/s; Bode: lean-rate and
+    fork-angle gains dB and phases deg; logged speed m/s)."""
 
     sigma: NDArray[np.float64]
     omega: NDArray[np.float64]
     lean_rate_db: NDArray[np.float64]
     fork_angle_db: NDArray[np.float64]
     speed_logged: NDArray[np.float64]
+    lean_rate_deg: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+    fork_angle_deg: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
 
 
 def _conditions(obs: Observations) -> tuple[dict[tuple[str, float], list[int]], dict[tuple[str, float, float], list[int]]]:
@@ -172,10 +175,11 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
 
     Returns
     -------
-    ndarray, shape (n_weave + n_bode,), complex
-        Per weave observation the sigma and omega bias (1/s), then per Bode observation the
-        lean-rate and fork-angle gain bias (dB) as real and imaginary parts; 0 where the model's
-        response could not be fitted or the observation carries no input record.
+    ndarray, shape (n_weave + 2 n_bode,), complex
+        Per weave observation the sigma and omega bias (1/s); then per Bode observation the
+        lean-rate and fork-angle gain bias (dB) as real and imaginary parts; then the same for
+        the phases (deg). 0 where the model's response could not be fitted or the observation
+        carries no input record.
     """
     weave_cond, _ = _conditions(obs)
     bias = np.zeros(len(obs.weave), dtype=complex)
@@ -187,7 +191,6 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
             idx = weave_cond[(ctl, v)]
             loop = _condition_loop(setting, model, ctl, v, [obs.weave[i].fork_rate_amplitude for i in idx])
             lam = discrete_weave(loop, near[v])
-            modes = _oscillatory_modes(loop)
             nx = loop.n_plant
             hidden = nx > 4  # the log lacks the tyre states: observe them from each window
             # without hidden states, a few representative windows per condition (first, middle,
@@ -203,33 +206,29 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
                 z = np.concatenate([x4, np.zeros(nx - 4), np.full(slots, p.motor_gain * o.previous_command)])
                 if setting.fork_rate == "backward_difference":  # the previous fork angle, from the logged difference
                     z = np.append(z, x4[1] - x4[3] / setting.rate_hz)
-                if hidden:  # fork rate and tyre states from the window itself
-                    z = observed_start(loop, z, [3, *range(4, nx)], np.asarray(o.lean_rate))
+                # the fork rate from the window itself (the log's is a backward difference: half
+                # a sample late and noisy), and the tyre states, which the log lacks
+                z = observed_start(loop, z, [3, *range(4, nx)], np.asarray(o.lean_rate))
                 q = free_response(loop, z, o.window_rows)
                 fit = fit_weave(np.arange(q.size) / setting.rate_hz, q, method=method)
-                if fit.accepted and _nearest_mode(complex(fit.sigma, fit.omega), lam, modes):
+                if _usable(fit):
                     found[i] = complex(fit.sigma - lam.real, fit.omega - lam.imag)
             mean = np.mean(list(found.values())) if found else 0j
             bias[idx] = [found.get(i, mean) for i in idx] if hidden else mean
     return np.concatenate([bias, _bode_bias(setting, model, obs)])
 
 
-def _oscillatory_modes(loop: Any) -> NDArray[np.complex128]:
-    """The loop's s-plane eigenvalues with a frequency (upper half plane), 1/s."""
-    mu = np.linalg.eigvals(loop.M)
-    mu = mu[np.abs(mu) > 1e-12]
-    s = np.log(mu.astype(complex)) / loop.T
-    return s[s.imag > 0.1]
+def _usable(fit: Any) -> bool:
+    """Whether the estimator's fit of a model response stands for what it would report.
 
-
-def _nearest_mode(fit: complex, weave: complex, modes: NDArray[np.complex128]) -> bool:
-    """Whether a fitted eigenvalue belongs to the weave: its frequency is nearer the weave's than
-    any other oscillatory mode's. Frequency only: over 1 s a heavily damped weave is fitted up to
-    30 % off in frequency, and its damping can be off by more than its distance to a slow mode."""
-    if fit.imag <= 0:
-        return False
-    others = modes[np.abs(modes - weave) > 1e-9]
-    return bool(others.size == 0 or abs(fit.imag - weave.imag) < np.min(np.abs(others.imag - fit.imag)))
+    The acceptance rules that judge a recording's fit by its confidence intervals do not apply
+    to a noise-free model response: there the interval measures only how far the response is
+    from one damped sine (other modes in the window), and the fit itself is the estimate the
+    same window of a recording would give. Every other reason (no oscillation, a bound reached,
+    too short a window) still refuses it.
+    """
+    return bool(fit.accepted or (fit.reasons and all(" is too uncertain " in r for r in fit.reasons)
+                                 and np.isfinite(fit.sigma) and np.isfinite(fit.omega)))
 
 
 def _bode_groups(model: Model, obs: Observations) -> dict[tuple[str, float, float], list[int]]:
@@ -243,11 +242,13 @@ def _bode_groups(model: Model, obs: Observations) -> dict[tuple[str, float, floa
 
 
 def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.complex128]:
-    """Window gain of the model driven by the recorded hand torque minus its steady-state gain, dB."""
-    out = np.zeros(len(obs.bode), dtype=complex)
+    """Window gains (dB) and phases (deg) of the model driven by the recorded hand torque minus
+    its steady-state ones: shape (2 n_bode,), gains first, lean as real and fork as imaginary part."""
+    nb = len(obs.bode)
+    out = np.zeros(2 * nb, dtype=complex)
     for (ctl, v, amp), idx in _bode_groups(model, obs).items():
         loop = _condition_loop(setting, model, ctl, v, [amp])
-        steady, _ = discrete_bode(loop, [obs.bode[i].frequency_hz for i in idx])
+        steady, steady_deg = discrete_bode(loop, [obs.bode[i].frequency_hz for i in idx])
         usable = [(j, i) for j, i in enumerate(idx)
                   if len(obs.bode[i].hand_torque) >= obs.bode[i].window[1] and obs.bode[i].window[1] - obs.bode[i].window[0] >= 10]
         responses = forced_response(loop, [obs.bode[i].hand_torque for _, i in usable])
@@ -256,10 +257,11 @@ def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.
             a, b = o.window
             u = np.asarray(o.hand_torque)
             t = np.arange(a, b) / setting.rate_hz
-            lean = sine_fit_response(t, u[a:b], y[0, a:b], o.frequency_hz).gain_db
-            fork = sine_fit_response(t, u[a:b], y[1, a:b], o.frequency_hz).gain_db
-            if np.isfinite(lean) and np.isfinite(fork):
-                out[i] = complex(lean - steady[0, j], fork - steady[1, j])
+            lean = sine_fit_response(t, u[a:b], y[0, a:b], o.frequency_hz)
+            fork = sine_fit_response(t, u[a:b], y[1, a:b], o.frequency_hz)
+            if np.isfinite(lean.gain_db) and np.isfinite(fork.gain_db):
+                out[i] = complex(lean.gain_db - steady[0, j], fork.gain_db - steady[1, j])
+                out[nb + i] = complex(wrap_deg(lean.phase_deg - steady_deg[0, j]), wrap_deg(fork.phase_deg - steady_deg[1, j]))
     return out
 
 
@@ -277,25 +279,31 @@ def predict(setting: Setting, model: Model, obs: Observations, bias: NDArray[np.
             lam = discrete_weave(loop, near[v])
             sigma[idx] = lam.real
             omega[idx] = lam.imag
-    bode_bias = None
+    nw, nb = len(obs.weave), len(obs.bode)
+    gain_bias = phase_bias = None
     if bias is not None:
-        nw, nb = len(obs.weave), len(obs.bode)
         sigma = sigma + bias[:nw].real
         omega = omega + bias[:nw].imag
-        bode_bias = bias[nw:nw + nb] if bias.size == nw + nb else None
-    lean = np.empty(len(obs.bode))
-    fork = np.empty(len(obs.bode))
+        if bias.size >= nw + nb and nb:
+            gain_bias = bias[nw:nw + nb]
+        if bias.size == nw + 2 * nb and nb:
+            phase_bias = bias[nw + nb:]
+    lean, fork = np.empty(nb), np.empty(nb)
+    lean_deg, fork_deg = np.empty(nb), np.empty(nb)
     for (ctl, v, amp), idx in _bode_groups(model, obs).items():
         loop = _condition_loop(setting, model, ctl, v, [amp])
         freqs = np.array([obs.bode[i].frequency_hz for i in idx])
-        gain, _ = discrete_bode(loop, freqs)
-        lean[idx] = gain[0]
-        fork[idx] = gain[1]
-    if bode_bias is not None:
-        lean = lean + bode_bias.real
-        fork = fork + bode_bias.imag
+        gain, phase = discrete_bode(loop, freqs)
+        lean[idx], fork[idx] = gain
+        lean_deg[idx], fork_deg[idx] = phase
+    if gain_bias is not None:
+        lean = lean + gain_bias.real
+        fork = fork + gain_bias.imag
+    if phase_bias is not None:
+        lean_deg = wrap_deg(lean_deg + phase_bias.real)
+        fork_deg = wrap_deg(fork_deg + phase_bias.imag)
     speed_logged = model.perturbation.measured_speed(obs.speed_true)
-    return Prediction(sigma, omega, lean, fork, np.asarray(speed_logged, dtype=float))
+    return Prediction(sigma, omega, lean, fork, np.asarray(speed_logged, dtype=float), lean_deg, fork_deg)
 
 
 def error_measures(obs: Observations, pred: Prediction) -> dict[str, float]:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from refbike.diagnosis.effects import SteerViscousFriction, TireLateralSlip, perturbation
-from refbike.diagnosis.observations import collect_observations
+from refbike.diagnosis.observations import collect_observations, wrap_deg
 from refbike.diagnosis.predict import Model, estimator_bias, predict
 from refbike.diagnosis.report import setting_from_experiment
 from refbike.diagnosis.simulate import QUIET
@@ -19,7 +19,11 @@ from refbike.trials.manifest import load_experiment
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("effect", [TireLateralSlip(0.12, 12.0), SteerViscousFriction(0.44)], ids=lambda e: e.name)
+@pytest.mark.parametrize("effect", [TireLateralSlip(0.12, 12.0), SteerViscousFriction(0.44),
+                                    # stiff tyres: the loop's fast mode rings under the push (2 m/s^2, barely
+                                    # above the push threshold); windows started 3 rows early, 0.3 rad/s off
+                                    TireLateralSlip(0.1035, 18.2)],
+                         ids=["tyre_slip", "viscous", "stiff_tyre"])
 def test_true_model_predicts_noise_free_recordings(tmp_path, thesis_plant, effect) -> None:
     gen = generate_experiment(tmp_path, thesis_plant, [effect], seed=5, noise=QUIET)
     experiment = load_experiment(gen.manifest)
@@ -35,3 +39,6 @@ def test_true_model_predicts_noise_free_recordings(tmp_path, thesis_plant, effec
     assert np.median(sigma) < 0.01 and np.median(omega) < 0.01, (sigma, omega)
     assert sigma.max() < 0.05 and omega.max() < 0.05, (sigma, omega)
     assert bode.max() < 0.05, bode
+    phase = np.abs(wrap_deg(np.concatenate([[o.lean_rate_deg for o in obs.bode] - pred.lean_rate_deg,
+                                            [o.fork_angle_deg for o in obs.bode] - pred.fork_angle_deg])))
+    assert phase.max() < 0.3, phase

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
 
 from refbike.diagnosis.discrete import free_response, observed_start, sampled_loop
 from refbike.diagnosis.effects import TireLateralSlip, perturbation
@@ -62,13 +65,34 @@ def test_bode_prediction_is_like_for_like_with_a_start_transient(thesis_plant, m
     assert max(abs(steady.lean_rate_db[0] - gains[0]), abs(steady.fork_angle_db[0] - gains[1])) > 0.1
 
 
-def test_weave_fit_is_kept_when_nearer_the_weave_than_any_other_mode() -> None:
-    from refbike.diagnosis.predict import _nearest_mode
-    weave, fast, slow = complex(-3.7, 4.1), complex(-8.0, 40.0), complex(-1.0, 0.5)
-    modes = np.array([weave, fast, slow])
-    # a heavily damped weave fitted over 1 s: 30 % off in frequency, still the weave
-    assert _nearest_mode(complex(-2.4, 5.4), weave, modes)
-    # its damping fitted far off (nearer the slow mode in the plane), its frequency the weave's
-    assert _nearest_mode(complex(-1.2, 4.0), complex(-4.7, 4.8), np.array([complex(-4.7, 4.8), complex(-1.5, 2.2)]))
-    assert not _nearest_mode(complex(-6.0, 35.0), weave, modes)
-    assert not _nearest_mode(complex(-2.0, -1.0), weave, modes)
+def test_model_fit_counts_when_only_its_interval_is_wide() -> None:
+    # a heavily damped weave at 1.5 m/s: the noise-free model response holds other modes, so the
+    # fit's interval is wide, yet the fit is what the recording's estimator reports for the window
+    from refbike.diagnosis.predict import _usable
+    from refbike.trials.weave_fit import fit_weave, weave_model
+    t = np.arange(100) / 100.0
+    fit = fit_weave(t, weave_model(t, -2.1, 3.45, -0.1, -0.45, 0.68))
+    assert fit.accepted and _usable(fit)
+    wide = dataclasses.replace(fit, accepted=False, reasons=("omega is too uncertain (95 % CI 2.43 to 4.47 rad/s)",))
+    assert _usable(wide)
+    bound = dataclasses.replace(fit, accepted=False, reasons=("omega is too uncertain (95 % CI 2.43 to 4.47 rad/s)",
+                                                              "sigma ran into its bound (-10.00 rad/s): no decaying or growing oscillation"))
+    assert not _usable(bound)
+
+
+def test_phase_residuals_are_wrapped_and_standardised() -> None:
+    # a measured phase of 179 deg against a predicted -179 deg is 2 deg off, not 358
+    from refbike.diagnosis.fitting import residuals
+    from refbike.diagnosis.observations import BodeObservation, Observations
+    from refbike.diagnosis.predict import Prediction
+
+    bode = (BodeObservation("sil", 4.0, 2.0, -10.0, -20.0, 0.5, "a.log", lean_rate_deg=179.0, fork_angle_deg=-90.0),)
+    obs = Observations((), bode, np.array([4.0]), np.array([4.0]),
+                       {"sigma": 0.1, "omega": 0.1, "bode_db": 0.5, "bode_deg": 2.0, "speed": 0.01})
+    pred = Prediction(np.empty(0), np.empty(0), np.array([-10.5]), np.array([-20.0]), np.array([4.0]),
+                      np.array([-179.0]), np.array([-80.0]))
+    r = residuals(obs, pred, use_speed=False)
+    assert r.tolist() == pytest.approx([1.0, 0.0, -1.0, -5.0])
+    # without predicted phases (an old prediction), the phases are left out
+    assert residuals(obs, Prediction(np.empty(0), np.empty(0), np.array([-10.5]), np.array([-20.0]), np.array([4.0])),
+                     use_speed=False).size == 2

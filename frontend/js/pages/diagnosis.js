@@ -36,7 +36,7 @@ export async function render(root, query, { go }) {
   root.dataset.ready = "diagnosis";
 }
 
-const OBS = { weave_real: "weave damping σ", weave_imag: "weave frequency ω", lean_rate_gain: "lean-rate gain", fork_angle_gain: "fork-angle gain", gain_ratio: "lean-rate / fork-angle gain ratio" };
+const OBS = { weave_real: "weave damping σ", weave_imag: "weave frequency ω", lean_rate_gain: "lean-rate gain", fork_angle_gain: "fork-angle gain", gain_ratio: "lean-rate / fork-angle gain ratio", lean_rate_phase: "lean-rate phase (deg)", fork_angle_phase: "fork-angle phase (deg)" };
 const describe = (m) => `${OBS[m.observable] || m.observable.replace(/_/g, " ")} with matching ${m.controller === "mm" ? "on" : m.controller === "sil" ? "off" : m.controller}` +
   `${m.where ? ` over ${typeof m.where === "string" ? m.where : JSON.stringify(m.where)}` : ""}: measured ${m.size > 0 ? "above" : "below"} theory by ${fmt(Math.abs(m.size))} (z = ${fmt(m.z, 3)})`;
 
