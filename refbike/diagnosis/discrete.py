@@ -57,8 +57,23 @@ def _expm(M: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+#: memo of plant discretisations: a fit varies the controller side (gains, sensor scales, motor
+#: factor) far more often than the plant, whose discretisation is the loop's main cost
+_ZOH: dict[tuple[bytes, bytes, float, float], tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = {}
+
+
 def _zoh_integrals(A: NDArray[np.float64], b: NDArray[np.float64], T: float, f: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """``Phi = e^{AT}``, and the input integrals of the late (first f T) and on-time parts."""
+    """``Phi = e^{AT}``, and the input integrals of the late (first f T) and on-time parts (memoised)."""
+    key = (A.tobytes(), b.tobytes(), float(T), float(f))
+    hit = _ZOH.get(key)
+    if hit is None:
+        if len(_ZOH) > 8192:
+            _ZOH.clear()
+        hit = _ZOH[key] = _zoh_compute(A, b, T, f)
+    return hit[0].copy(), hit[1].copy(), hit[2].copy()
+
+
+def _zoh_compute(A: NDArray[np.float64], b: NDArray[np.float64], T: float, f: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     n = A.shape[0]
     aug = np.zeros((n + 1, n + 1))
     aug[:n, :n] = A

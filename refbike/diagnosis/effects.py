@@ -357,17 +357,18 @@ def perturbation(effects: Sequence[Effect]) -> Perturbation:
     return Perturbation(plant_changes=MappingProxyType(changes), tyre=tyre, **out)
 
 
-_MATRICES: "OrderedDict[tuple[int, tuple[tuple[str, float], ...]], tuple[ParameterSet, BenchmarkMatrices, list[LateralMatrices]]]" = OrderedDict()
+_MATRICES: "OrderedDict[tuple[int, tuple[tuple[str, float], ...]], tuple[ParameterSet, BenchmarkMatrices, list[LateralMatrices], dict[Any, Any]]]" = OrderedDict()
 
 
-def _true_matrices(nominal: ParameterSet, p: Perturbation) -> tuple[BenchmarkMatrices, Callable[[], LateralMatrices]]:
+def _true_matrices(nominal: ParameterSet, p: Perturbation) -> tuple[BenchmarkMatrices, Callable[[], LateralMatrices], dict[Any, Any]]:
     """The true plant's matrices, memoised: a fit evaluates the same plant at every speed and
-    frequency, and building and checking the parameter set costs more than the loop itself."""
+    frequency, and building and checking the parameter set costs more than the loop itself.
+    The third item memoises the plant's state space per speed and tyre."""
     key = (id(nominal), tuple(sorted(p.plant_changes.items())))
     hit = _MATRICES.get(key)
     if hit is None or hit[0] is not nominal:
         true = p.true_plant(nominal)
-        hit = (nominal, benchmark_matrices(true), [])
+        hit = (nominal, benchmark_matrices(true), [], {})
         _MATRICES[key] = hit
         if len(_MATRICES) > 512:
             _MATRICES.popitem(last=False)
@@ -379,7 +380,7 @@ def _true_matrices(nominal: ParameterSet, p: Perturbation) -> tuple[BenchmarkMat
         if not entry[2]:
             entry[2].append(lateral_matrices(p.true_plant(nominal)))
         return entry[2][0]
-    return entry[1], lateral
+    return entry[1], lateral, entry[3]
 
 
 def plant_state_space(nominal: ParameterSet, p: Perturbation, speed: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -400,12 +401,19 @@ def plant_state_space(nominal: ParameterSet, p: Perturbation, speed: float) -> t
     B : ndarray (n, 2)
         Input ``[T_phi, T_delta]``, N m.
     """
-    mats, lateral = _true_matrices(nominal, p)
-    if p.tyre is None:
-        A, B = state_space(mats, np.array([float(speed)]))
-        A, B = A[0].copy(), np.asarray(B).reshape(4, 2).copy()
-    else:
-        A, B = slip_state_space(lateral(), float(speed), *p.tyre)
+    mats, lateral, memo = _true_matrices(nominal, p)
+    key = (float(speed), p.tyre)
+    hit = memo.get(key)
+    if hit is None:
+        if p.tyre is None:
+            A, B = state_space(mats, np.array([float(speed)]))
+            hit = (A[0].copy(), np.asarray(B).reshape(4, 2).copy())
+        else:
+            hit = slip_state_space(lateral(), float(speed), *p.tyre)
+        if len(memo) > 256:
+            memo.clear()
+        memo[key] = hit
+    A, B = hit[0].copy(), hit[1].copy()
     A[:, 3] -= B[:, 1] * p.viscous
     return A, B
 

@@ -89,6 +89,8 @@ class Setting:
     rate_hz: float = 100.0
     #: the controller's fork rate: the thesis firmware differentiates the measured fork angle
     fork_rate: str = "backward_difference"
+    #: memo of the continuous weaves that seed the sampled loop's (see ``_continuous_weave``)
+    weave_seeds: dict[tuple[Any, ...], dict[float, complex]] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         cached = {k: c if isinstance(c, CachedController) else CachedController(c) for k, c in self.controllers.items()}
@@ -143,12 +145,32 @@ def _condition_loop(setting: Setting, model: Model, controller: str, speed: floa
                         rate_hz=setting.rate_hz, fork_rate=setting.fork_rate)
 
 
+def _rounded(x: float) -> float:
+    return float(f"{x:.3g}")
+
+
 def _continuous_weave(setting: Setting, model: Model, controller: str, speeds: Sequence[float]) -> dict[float, complex]:
     """The continuous loop's weave per speed: the seed for picking the sampled loop's weave.
 
     Tyre slip is left out here (the Whipple loop's weave is near the slipping one's, and the
-    tyre modes are far from it).
+    tyre modes are far from it). A seed only has to be nearer the weave than any other mode,
+    so models that agree to 3 significant digits (a Jacobian's steps) share one.
     """
+    p = model.perturbation
+    key = (controller, tuple(speeds), model.motor_scope, _rounded(model.coulomb),
+           tuple((k, _rounded(v)) for k, v in sorted(p.plant_changes.items())),
+           *(_rounded(getattr(p, f)) for f in ("viscous", "motor_gain", "fork_scale", "gyro_scale", "speed_slope",
+                                                "speed_offset", "delay")))
+    seeds = setting.weave_seeds
+    hit = seeds.get(key)
+    if hit is None:
+        if len(seeds) > 2048:
+            seeds.clear()
+        hit = seeds[key] = _weave_seeds(setting, model, controller, speeds)
+    return hit
+
+
+def _weave_seeds(setting: Setting, model: Model, controller: str, speeds: Sequence[float]) -> dict[float, complex]:
     loop = EffectLoop(setting.nominal, setting.controllers[controller], replace(model.perturbation, tyre=None))
     grid = np.unique(np.concatenate([np.linspace(min(speeds), max(speeds), 2), np.asarray(speeds, dtype=float)]))
     sweep = eigen_sweep(loop, grid if grid.size > 1 else np.array([grid[0] - 0.1, grid[0]]), critical_speeds=False)

@@ -109,11 +109,12 @@ def _linear_coefficients(t: NDArray[np.float64], q: NDArray[np.float64], sigma: 
     """For each (sigma, omega) pair: best (c1, c2, c3) and the residual sum of squares (batched)."""
     e = np.exp(sigma[:, None] * t[None, :])
     basis = np.stack([np.ones_like(e), e * np.sin(omega[:, None] * t), e * np.cos(omega[:, None] * t)], axis=2)
-    gram = np.einsum("kni,knj->kij", basis, basis) + 1e-12 * np.eye(3)
-    rhs = np.einsum("kni,n->ki", basis, q)
+    bt = basis.transpose(0, 2, 1)
+    gram = bt @ basis + 1e-12 * np.eye(3)
+    rhs = bt @ q
     coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
-    resid = q[None, :] - np.einsum("kni,ki->kn", basis, coef)
-    return coef, np.einsum("kn,kn->k", resid, resid)
+    # at the least-squares optimum the residual sum of squares is q'q - rhs'coef
+    return coef, np.maximum(float(q @ q) - np.einsum("ki,ki->k", rhs, coef), 0.0)
 
 
 def _initial_guess(t: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
