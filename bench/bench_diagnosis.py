@@ -39,6 +39,10 @@ def main() -> None:
     if each:
         print(f"held out ({each['held_out']}): weave error {each['weave_error_held_out']:.3f} vs nominal "
               f"{each['weave_error_nominal']:.3f} rad/s, improves: {each['improves']}")
+    band = held.get("each_frequency_band")
+    if band:
+        print(f"held out ({band['held_out']}, {band['bands_hz']} Hz): Bode error {band['bode_error_held_out_db']:.3f} "
+              f"vs nominal {band['bode_error_nominal_db']:.3f} dB, improves: {band['improves']}")
 
 
 if __name__ == "__main__":

@@ -222,10 +222,11 @@ def _subset(obs: Observations, weave: bool = True, bode: bool = True) -> Observa
 def _held_out(setting: Setting, obs: Observations, fit: FitResult, nominal: FitResult, use_speed: bool) -> dict[str, Any]:
     """Check the winner on conditions it was not fitted to; compare with the nominal model.
 
-    Two checks: refit without the Bode trials and predict them (``held_out`` = "bode trials";
+    Three checks: refit without the Bode trials and predict them (``held_out`` = "bode trials";
     a parameter that only the Bode trials determine, such as an encoder scale, is then free and
-    this check says little about it), and refit without each impulse speed in turn and predict
-    that speed's weave (``each_speed``).
+    this check says little about it), refit without each impulse speed in turn and predict
+    that speed's weave (``each_speed``), and refit without each band of Bode frequencies in turn
+    and predict that band's gains (``each_frequency_band``).
     """
     k = fit.hypothesis.n_parameters
     if not k or not (obs.weave or obs.bode):
@@ -262,7 +263,39 @@ def _held_out(setting: Setting, obs: Observations, fit: FitResult, nominal: FitR
                              "weave_error_held_out": float(np.mean(held_err)),
                              "weave_error_nominal": float(np.mean(nominal_err)),
                              "improves": bool(np.mean(held_err) < np.mean(nominal_err))}
+    bands = _frequency_bands(obs)
+    if len(bands) >= 2:
+        nb = len(obs.bode)
+        held_err, nominal_err = [], []
+        for band in bands:
+            keep = [i for i in range(nb) if i not in band]
+            train = dataclasses.replace(obs, bode=tuple(obs.bode[i] for i in keep))
+            bias = np.concatenate([full_bias[:nw], full_bias[nw:nw + nb][keep], full_bias[nw + nb:][keep]])
+            refit = fit_hypothesis(setting, train, fit.hypothesis, bias=bias, use_speed=use_speed, start=fit.x)
+            pred = predict(setting, refit.hypothesis.model(refit.x), obs, full_bias)
+            for i in band:
+                o = obs.bode[i]
+                held_err += [abs(o.lean_rate_db - pred.lean_rate_db[i]), abs(o.fork_angle_db - pred.fork_angle_db[i])]
+                nominal_err += [abs(o.lean_rate_db - nominal.prediction.lean_rate_db[i]),
+                                abs(o.fork_angle_db - nominal.prediction.fork_angle_db[i])]
+        edges = [[float(min(obs.bode[i].frequency_hz for i in b)), float(max(obs.bode[i].frequency_hz for i in b))] for b in bands]
+        out["each_frequency_band"] = {"held_out": "each band of Bode frequencies in turn", "bands_hz": edges,
+                                      "bode_error_held_out_db": float(np.mean(held_err)),
+                                      "bode_error_nominal_db": float(np.mean(nominal_err)),
+                                      "improves": bool(np.mean(held_err) < np.mean(nominal_err))}
     return out
+
+
+#: Bode frequency bands held out in turn (at most this many; each with at least two windows)
+N_FREQUENCY_BANDS = 4
+
+
+def _frequency_bands(obs: Observations) -> list[list[int]]:
+    """Bode observations split into contiguous frequency bands of about equal count (both
+    controllers together, so a band's trials are predicted from the other frequencies)."""
+    order = sorted(range(len(obs.bode)), key=lambda i: obs.bode[i].frequency_hz)
+    k = min(N_FREQUENCY_BANDS, len(order) // 2)
+    return [list(map(int, part)) for part in np.array_split(order, k)] if k >= 2 else []
 
 
 def diagnose(experiment: Experiment, analysis: ExperimentAnalysis | None = None, *, progress: Progress | None = None,

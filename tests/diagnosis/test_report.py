@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -36,3 +38,16 @@ def test_comparison_groups_conditions_and_keeps_both_models() -> None:
     (b,) = out["bode"]
     assert b["frequency_hz"] == 1.5 and b["lean_rate_db"] == -3.0
     assert b["nominal"]["lean_rate_db"] == pytest.approx(-5.0) and b["best"]["fork_angle_db"] == pytest.approx(-11.2)
+
+
+def test_frequency_bands_are_contiguous_and_cover_every_bode_window() -> None:
+    from refbike.diagnosis.report import _frequency_bands
+    freqs = [2.5, 1.0, 3.0, 1.5, 2.0, 1.2, 2.8, 1.7, 2.2]
+    bode = tuple(BodeObservation("sil" if i % 2 else "mm", 4.0, f, -10.0, -20.0, 0.5, f"{i}") for i, f in enumerate(freqs))
+    obs = Observations((), bode, np.full(9, 4.0), np.full(9, 4.0), {"sigma": 0.1, "omega": 0.1, "bode_db": 0.5, "speed": 0.01})
+    bands = _frequency_bands(obs)
+    assert len(bands) == 4 and sorted(i for b in bands for i in b) == list(range(9))
+    tops = [max(freqs[i] for i in b) for b in bands]
+    bottoms = [min(freqs[i] for i in b) for b in bands]
+    assert all(t < b for t, b in zip(tops, bottoms[1:]))  # bands do not overlap
+    assert _frequency_bands(dataclasses.replace(obs, bode=bode[:3])) == []  # too few windows to hold any out
