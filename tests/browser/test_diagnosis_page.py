@@ -59,3 +59,8 @@ def test_diagnosis_shows_trials_against_nominal_and_best(page, server):
     # the best explanation is closer to the trials than the nominal model, and the page says so
     assert report["fit"]["best"]["weave_sil"] < report["fit"]["nominal"]["weave_sil"]
     assert page.locator("#diag-ranking li").count() == len(report["ranking"])
+    # held-out checks: one line per check the report made (two impulse speeds: none possible)
+    checks = [k for k in ("error_held_out", "each_speed", "each_frequency_band") if k in report["held_out"]]
+    assert page.locator("#diag-held-out li").count() == len(checks)
+    if not checks:
+        assert "Too few conditions" in page.locator("#diag-held-out").inner_text()

@@ -58,6 +58,7 @@ async function drawReport(box, run) {
     { type: "bar", name: "before (nominal model)", x: keys, y: keys.map((k) => r.fit.nominal[k]), marker: { color: "#d97706" }, meta: { fit: "nominal" } },
     { type: "bar", name: `after (${r.ranking?.[0]?.label || "best"})`, x: keys, y: keys.map((k) => r.fit.best[k]), marker: { color: "#17733a" }, meta: { fit: "best" } },
   ], { barmode: "group", yaxis: { title: { text: "normalised error" } }, height: 380 });
+  box.append(heldOutPanel(r.held_out || {}));
   if (r.comparison) await drawComparison(box, r.comparison, r.ranking?.[0]?.label || "best");
   const rk = r.ranking || [];
   const rp = plotDiv("diag-ranking-plot", "Mean error before and after each ranked explanation");
@@ -65,6 +66,30 @@ async function drawReport(box, run) {
   await plot(rp, [{ type: "bar", orientation: "h", name: "after", y: rk.map((e) => e.label), x: rk.map((e) => e.error_after), marker: { color: "#17733a" } },
     { type: "scatter", mode: "markers", name: "before", y: rk.map((e) => e.label), x: rk.map((e) => e.error_before), marker: { color: "#d97706", size: 10, symbol: "line-ns-open" } }],
   { height: 80 + 30 * rk.length, yaxis: { autorange: "reversed", automargin: true }, xaxis: { title: { text: "mean normalised error" } } });
+}
+
+// The winner refitted without some trials and asked to predict them, beside the nominal model.
+function heldOutPanel(held) {
+  const items = [];
+  const badge = (ok) => h("span", { class: `badge ${ok ? "ok" : "warn"}` }, ok ? "improves" : "does not improve");
+  if (held.error_held_out) {
+    const k = Object.keys(held.error_held_out);
+    items.push(h("li", { "data-check": "bode_trials" }, "Refit without the Bode trials, Bode gains predicted: ",
+      k.map((key) => `${key} ${fmt(held.error_held_out[key], 3)} dB vs nominal ${fmt(held.error_nominal[key], 3)} dB`).join(", "), " ", badge(held.improves)));
+  }
+  if (held.each_speed) {
+    const e = held.each_speed;
+    items.push(h("li", { "data-check": "each_speed" }, `Refit without each impulse speed in turn (${e.speeds.map((v) => fmt(v, 2)).join(", ")} m/s), its weave predicted: `,
+      `${fmt(e.weave_error_held_out, 3)} vs nominal ${fmt(e.weave_error_nominal, 3)} rad/s `, badge(e.improves)));
+  }
+  if (held.each_frequency_band) {
+    const e = held.each_frequency_band;
+    items.push(h("li", { "data-check": "each_frequency_band" }, `Refit without each band of Bode frequencies in turn (${e.bands_hz.map(([a, b]) => `${fmt(a, 2)}–${fmt(b, 2)}`).join(", ")} Hz), its gains predicted: `,
+      `${fmt(e.bode_error_held_out_db, 3)} vs nominal ${fmt(e.bode_error_nominal_db, 3)} dB `, badge(e.improves)));
+  }
+  return h("div", { class: "panel" }, h("h2", {}, "Held-out checks"),
+    items.length ? h("ul", { id: "diag-held-out" }, items)
+      : h("p", { id: "diag-held-out", class: "muted" }, "Too few conditions to hold any out (needs three impulse speeds or four Bode windows)."));
 }
 
 const CTL = { sil: "matching off", mm: "matching on" };
