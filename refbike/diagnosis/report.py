@@ -86,18 +86,27 @@ def _screen_parameters(setting: Setting, obs: Observations, comps: list[Componen
     return [c for _, c in scored[:keep]]
 
 
+#: like-for-like rounds: refit with the estimator bias of the last fit while the parameters still
+#: move by more than this share of their 95 % half-width, at most MAX_BIAS_ROUNDS times
+BIAS_SETTLED = 0.2
+MAX_BIAS_ROUNDS = 3
+
+
 def _fit_l4l(setting: Setting, obs: Observations, hyp: Hypothesis, bias: np.ndarray, use_speed: bool,
              start: Sequence[float] | None = None) -> FitResult:
-    """Fit, pass the fitted model through the weave estimator, refit with its own bias.
-
-    Tyre slip gets two more rounds: the ringing its tyre modes leave in each window biases the
-    estimator strongly and in a way that depends on the tyre parameters themselves.
-    """
-    rounds = 3 if any(c.effect == "tire_lateral_slip" for c in hyp.components) else 1
+    """Fit, pass the fitted model through the estimators, refit with its own bias; repeat while
+    the refit still moves the parameters (the bias depends on them: strongly where fast modes
+    ring in the windows, as with tyre slip)."""
     fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=start)
-    for _ in range(rounds):
+    own = bias
+    for _ in range(MAX_BIAS_ROUNDS):
         own = estimator_bias(setting, hyp.model(fit.x), obs)
-        fit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x)
+        refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x)
+        half = np.maximum((refit.ci95[:, 1] - refit.ci95[:, 0]) / 2, 1e-12) if refit.ci95.size else np.ones(0)
+        moved = float(np.max(np.abs(refit.x - fit.x) / half)) if half.size else 0.0
+        fit = refit
+        if moved < BIAS_SETTLED:
+            break
     fit.extra["bias"] = own
     return fit
 
