@@ -8,7 +8,7 @@ import pytest
 
 from refbike.diagnosis.blind import BLIND_CASES, blind_case
 
-CASES = [(name, 11) for name in BLIND_CASES if name != "tire_lateral_slip"] + [("none", 12)]
+CASES = [(name, 11) for name in BLIND_CASES] + [("none", 12)]
 
 
 @pytest.mark.slow
@@ -21,15 +21,12 @@ def test_concealed_effect_is_named_and_sized(thesis_plant, name, seed):
 
 
 @pytest.mark.slow
-def test_concealed_tyre_slip_is_named_and_bracketed(thesis_plant):
-    # tyre slip is named, and its two parameters' 95 % intervals hold the truth. The relaxation
-    # length is only loosely determined by weave and 1-3 Hz Bode data (interval about +-25 %), so
-    # the 15 % size criterion is not asked of it here (bench_blind.py reports the rate)
+def test_concealed_tyre_slip_intervals_hold_the_truth(thesis_plant):
+    # beyond the size: both parameters' 95 % intervals hold the truth. They are wide (relaxation
+    # length about +-30 %) while the estimates land within 5 %: the scatter floors (0.1 rad/s,
+    # 0.25 dB), set for real recordings, are 2-4x the synthetic trials' own scatter
     result = blind_case("tire_lateral_slip", 11, thesis_plant)
-    top = {e["effect"]: e for e in result.top_effects}
-    assert result.named and result.verdict != "no_significant_mismatch", result.top_effects
-    found = top["tire_lateral_slip"]
+    found = {e["effect"]: e for e in result.top_effects}["tire_lateral_slip"]
     for key, truth in result.truth_parameters.items():
         lo, hi = found["ci95"][key]
         assert lo <= truth <= hi, f"{key}: truth {truth:.4g} outside [{lo:.4g}, {hi:.4g}]"
-    assert abs(found["parameters"]["cornering_stiffness"] / result.truth_parameters["cornering_stiffness"] - 1) < 0.15
