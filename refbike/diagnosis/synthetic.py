@@ -89,7 +89,8 @@ def _check_stable(nominal: ParameterSet, controllers: Mapping[str, Controller], 
             loop = sampled_loop(nominal, ctl, float(v), p, fork_rate="backward_difference", rate_hz=rate_hz)
             growth = float(np.log(np.max(np.abs(np.linalg.eigvals(loop.M))))) * rate_hz
             if growth > MAX_GROWTH_RATE:
-                raise ValueError(f"effects: the {name} loop diverges at {v:g} m/s with these effects (e-folding "
+                cause = "with these effects" if p != Perturbation() else "even without effects (the controller does not stabilise this bicycle there)"
+                raise ValueError(f"effects: the {name} loop diverges at {v:g} m/s {cause} (e-folding "
                                  f"in {1 / growth:.2g} s); the bike could not be ridden there")
 
 

@@ -30,3 +30,21 @@ def test_concealed_tyre_slip_intervals_hold_the_truth(thesis_plant):
     for key, truth in result.truth_parameters.items():
         lo, hi = found["ci95"][key]
         assert lo <= truth <= hi, f"{key}: truth {truth:.4g} outside [{lo:.4g}, {hi:.4g}]"
+
+
+@pytest.mark.slow
+def test_another_bicycle_with_long_tyre_relaxation(tmp_path, benchmark):
+    # the Meijaard benchmark bicycle, matching off, at 4-6 m/s (the thesis SIL gains do not hold
+    # it below), with a literature tyre (0.25 m, 12 per rad): named and sized like the thesis bike's
+    from refbike.diagnosis.effects import TireLateralSlip
+    from refbike.diagnosis.report import diagnose
+    from refbike.diagnosis.synthetic import generate_experiment
+    from refbike.trials.manifest import load_experiment
+
+    gen = generate_experiment(tmp_path, benchmark, [TireLateralSlip(0.25, 12.0)], seed=7,
+                              impulse_speeds=(4.0, 4.5, 5.0, 5.5, 6.0), sine_speed=5.0, matching=None)
+    report = diagnose(load_experiment(gen.manifest))
+    assert report["verdict"] == "explained"
+    (tyre,) = [e for e in report["ranking"][0]["effects"] if e["effect"] == "tire_lateral_slip"]
+    assert tyre["parameters"]["relaxation_length"] == pytest.approx(0.25, rel=0.15)
+    assert tyre["parameters"]["cornering_stiffness"] == pytest.approx(12.0, rel=0.15)
