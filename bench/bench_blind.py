@@ -1,12 +1,13 @@
 """Blind-suite rates: N seeds per concealed effect, the share named and sized within 15 %.
 
 Run: ``.venv/bin/python bench/bench_blind.py [N_SEEDS [EFFECT ...]]`` (default 10 seeds of every
-effect; about 20 s per case).
+effect, seeds 100..; about 20 s per case). ``BLIND_FIRST_SEED=200`` starts elsewhere, for fresh cases.
 Prints one line per case and a table of pass rates per effect (target: at least 90 %).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -27,7 +28,8 @@ def main() -> None:
     rates = {}
     for name in names:
         passed = 0
-        for seed in range(100, 100 + n):
+        first = int(os.environ.get("BLIND_FIRST_SEED", "100"))
+        for seed in range(first, first + n):
             t0 = time.perf_counter()
             r = blind_case(name, seed, nominal)
             passed += r.passed
