@@ -51,3 +51,18 @@ def test_frequency_bands_are_contiguous_and_cover_every_bode_window() -> None:
     bottoms = [min(freqs[i] for i in b) for b in bands]
     assert all(t < b for t, b in zip(tops, bottoms[1:]))  # bands do not overlap
     assert _frequency_bands(dataclasses.replace(obs, bode=bode[:3])) == []  # too few windows to hold any out
+
+
+def test_a_phase_lag_is_located() -> None:
+    # lean-rate phases 10 deg behind the model at every frequency, gains and fork phases on it
+    from refbike.diagnosis.localise import localise
+    freqs = [1.0, 1.5, 2.0, 2.5, 3.0]
+    bode = tuple(BodeObservation("mm", 4.0, f, -10.0, -20.0, 0.5, f"{f}", lean_rate_deg=170.0 - 10 * f,
+                                 fork_angle_deg=-90.0) for f in freqs)
+    obs = Observations((), bode, np.full(5, 4.0), np.full(5, 4.0),
+                       {"sigma": 0.1, "omega": 0.1, "bode_db": 0.25, "bode_deg": 1.5, "speed": 0.01})
+    pred = Prediction(np.empty(0), np.empty(0), np.full(5, -10.0), np.full(5, -20.0), np.full(5, 4.0),
+                      np.array([180.0 - 10 * f for f in freqs]) - 360 * (np.arange(5) % 2), np.full(5, -90.0))
+    found = localise(obs, pred)
+    assert [m["observable"] for m in found] == ["lean_rate_phase"]
+    assert found[0]["size"] == pytest.approx(-10.0) and found[0]["where"] == "1-3 Hz"
