@@ -146,7 +146,7 @@ def comparison(obs: Observations, nominal: Prediction, best: Prediction) -> dict
     """Measured values beside the nominal and the best model's like-for-like predictions.
 
     Per controller and speed (weave: sigma, omega in 1/s) and per controller, speed and frequency
-    (Bode: gains in dB): the mean of the trials, their scatter (standard deviation; the pooled
+    (Bode: gains in dB, phases in deg as circular means): the mean of the trials, their scatter (standard deviation; the pooled
     scatter where one trial) and the mean prediction of each model. This is what the diagnosis
     page draws to show the fit improve.
     """
@@ -170,13 +170,26 @@ def comparison(obs: Observations, nominal: Prediction, best: Prediction) -> dict
     bgroups: dict[tuple[str, float, float], list[int]] = {}
     for i, o in enumerate(obs.bode):
         bgroups.setdefault((o.controller, o.speed, round(o.frequency_hz, 3)), []).append(i)
+    def angle(a: Any) -> float | None:  # circular mean, deg (None: not measured or not predicted)
+        a = np.asarray(a, dtype=float)
+        return float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians(a)))))) if a.size and np.all(np.isfinite(a)) else None
+
+    def phases(pred: Prediction, idx: list[int]) -> dict[str, float | None]:
+        has = pred.lean_rate_deg.size == len(obs.bode)
+        return {"lean_rate_deg": angle(pred.lean_rate_deg[idx]) if has else None,
+                "fork_angle_deg": angle(pred.fork_angle_deg[idx]) if has else None}
+
     for (ctl, v, f), idx in sorted(bgroups.items()):
         bode.append({"controller": ctl, "speed_mps": float(v), "frequency_hz": float(f), "n": len(idx),
                      "lean_rate_db": mean([obs.bode[i].lean_rate_db for i in idx]),
                      "fork_angle_db": mean([obs.bode[i].fork_angle_db for i in idx]),
-                     "scatter_db": obs.scatter["bode_db"],
-                     "nominal": {"lean_rate_db": mean(nominal.lean_rate_db[idx]), "fork_angle_db": mean(nominal.fork_angle_db[idx])},
-                     "best": {"lean_rate_db": mean(best.lean_rate_db[idx]), "fork_angle_db": mean(best.fork_angle_db[idx])}})
+                     "lean_rate_deg": angle([obs.bode[i].lean_rate_deg for i in idx]),
+                     "fork_angle_deg": angle([obs.bode[i].fork_angle_deg for i in idx]),
+                     "scatter_db": obs.scatter["bode_db"], "scatter_deg": obs.scatter.get("bode_deg"),
+                     "nominal": {"lean_rate_db": mean(nominal.lean_rate_db[idx]), "fork_angle_db": mean(nominal.fork_angle_db[idx]),
+                                 **phases(nominal, idx)},
+                     "best": {"lean_rate_db": mean(best.lean_rate_db[idx]), "fork_angle_db": mean(best.fork_angle_db[idx]),
+                              **phases(best, idx)}})
     return {"weave": weave, "bode": bode}
 
 

@@ -14,6 +14,7 @@ pytestmark = pytest.mark.browser
 # files no other browser test uploads (an upload of the same bytes is refused as a duplicate)
 FILES = ["eigen_normal_sil6.5n2_10.8kph.log", "eigen_normal_sil6.5n2_16.2kph.log",
          "eigen_mm_sil6.5n2_10.8kph.log", "eigen_mm_sil6.5n2_16.2kph.log"]
+SINES = ["bode_normal_4mps_1.5Hz.log", "bode_mm_4mps_2.05Hz.log"]
 
 
 def _traces(pg, div):
@@ -27,9 +28,10 @@ def test_diagnosis_shows_trials_against_nominal_and_best(page, server):
     login(page, server)
     page.goto("/#/trials")
     page.wait_for_selector('#page[data-ready="trials"]')
-    page.set_input_files("#trial-file", [str(THESIS_DATA / "impulse" / f) for f in FILES])
+    page.set_input_files("#trial-file", [str(THESIS_DATA / "impulse" / f) for f in FILES]
+                         + [str(THESIS_DATA / "sine-4mps" / f) for f in SINES])
     page.get_by_role("button", name="Upload").click()
-    for f in FILES:
+    for f in FILES + SINES:
         page.locator("#upload-messages .ok", has_text=f).wait_for()
     trials = {t["filename"]: t["id"] for t in page.request.get("/api/trials").json()}
 
@@ -38,7 +40,7 @@ def test_diagnosis_shows_trials_against_nominal_and_best(page, server):
     page.locator("#diag-design").select_option(str(server.ids["design"]))
     for box in page.locator("input[id^=diag-trial-]").all():
         box.uncheck()
-    for f in FILES:
+    for f in FILES + SINES:
         page.locator(f"#diag-trial-{trials[f]}").check()
     page.get_by_role("button", name="Diagnose").click()
     page.wait_for_function("() => document.getElementById('diag-cmp-sigma')?.data?.length > 0", timeout=180_000)
@@ -59,6 +61,17 @@ def test_diagnosis_shows_trials_against_nominal_and_best(page, server):
     # the best explanation is closer to the trials than the nominal model, and the page says so
     assert report["fit"]["best"]["weave_sil"] < report["fit"]["nominal"]["weave_sil"]
     assert page.locator("#diag-ranking li").count() == len(report["ranking"])
+    # Bode gains and phases: the plotted points and lines are the report's
+    bode = report["comparison"]["bode"]
+    assert {b["controller"] for b in bode} == {"sil", "mm"}
+    for div, key in (("diag-cmp-bode", "lean_rate_db"), ("diag-cmp-phase", "lean_rate_deg"), ("diag-cmp-phase", "fork_angle_deg")):
+        traces = _traces(page, div)
+        for ctl in ("sil", "mm"):
+            rows = [b for b in bode if b["controller"] == ctl]
+            for series, value in (("measured", lambda b: b[key]), ("nominal", lambda b: b["nominal"][key]),
+                                  ("best", lambda b: b["best"][key])):
+                (t,) = [t for t in traces if t["meta"] == {"series": series, "controller": ctl, "output": key}]
+                assert t["y"] == pytest.approx([value(b) for b in rows]), (div, key, ctl, series)
     # held-out checks: one line per check the report made (two impulse speeds: none possible)
     checks = [k for k in ("error_held_out", "each_speed", "each_frequency_band") if k in report["held_out"]]
     assert page.locator("#diag-held-out li").count() == len(checks)

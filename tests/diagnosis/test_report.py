@@ -66,3 +66,18 @@ def test_a_phase_lag_is_located() -> None:
     found = localise(obs, pred)
     assert [m["observable"] for m in found] == ["lean_rate_phase"]
     assert found[0]["size"] == pytest.approx(-10.0) and found[0]["where"] == "1-3 Hz"
+
+
+def test_comparison_phases_are_circular_means() -> None:
+    # two windows at 179 and -179 deg average to 180, not 0; without phases the fields are None
+    bode = (BodeObservation("sil", 4.0, 2.0, -10.0, -20.0, 0.5, "a", lean_rate_deg=179.0, fork_angle_deg=-10.0),
+            BodeObservation("sil", 4.0, 2.0, -10.0, -20.0, 0.5, "b", lean_rate_deg=-179.0, fork_angle_deg=-20.0))
+    obs = Observations((), bode, np.full(2, 4.0), np.full(2, 4.0),
+                       {"sigma": 0.1, "omega": 0.1, "bode_db": 0.5, "bode_deg": 3.0, "speed": 0.01})
+    with_phase = Prediction(np.empty(0), np.empty(0), np.full(2, -10.0), np.full(2, -20.0), np.full(2, 4.0),
+                            np.array([170.0, 170.0]), np.array([-15.0, -15.0]))
+    without = Prediction(np.empty(0), np.empty(0), np.full(2, -10.0), np.full(2, -20.0), np.full(2, 4.0))
+    (b,) = comparison(obs, without, with_phase)["bode"]
+    assert abs(b["lean_rate_deg"]) == pytest.approx(180.0) and b["fork_angle_deg"] == pytest.approx(-15.0)
+    assert b["best"]["lean_rate_deg"] == pytest.approx(170.0) and b["nominal"]["lean_rate_deg"] is None
+    assert b["scatter_deg"] == 3.0

@@ -133,5 +133,21 @@ async function drawComparison(box, cmp, bestLabel) {
       }
     }
     await plot(div, traces, { xaxis: { title: { text: "frequency (Hz)" } }, yaxis: { title: { text: "gain (dB)" } }, height: 400 });
+    if (cmp.bode.some((b) => b.lean_rate_deg != null)) {
+      const pdiv = plotDiv("diag-cmp-phase", `Phases relative to hand torque: trials, nominal model and ${bestLabel}`);
+      panel.append(pdiv);
+      const ptraces = [];
+      for (const ctl of [...new Set(cmp.bode.map((b) => b.controller))]) {
+        const rows = cmp.bode.filter((b) => b.controller === ctl && b.lean_rate_deg != null);
+        const x = rows.map((b) => b.frequency_hz);
+        for (const [key, label, symbol] of [["lean_rate_deg", "lean rate", "circle"], ["fork_angle_deg", "fork angle", "square"]]) {
+          ptraces.push({ type: "scatter", mode: "markers", name: `${label} trials, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b[key]),
+            error_y: { type: "data", array: rows.map((b) => b.scatter_deg), visible: true }, marker: { color: COLOUR[ctl], symbol, size: 8 }, meta: { series: "measured", controller: ctl, output: key } },
+          { type: "scatter", mode: "lines", name: `${label} nominal, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.nominal[key]), line: { color: COLOUR[ctl], dash: "dash" }, meta: { series: "nominal", controller: ctl, output: key } },
+          { type: "scatter", mode: "lines", name: `${label} best, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.best[key]), line: { color: COLOUR[ctl] }, meta: { series: "best", controller: ctl, output: key } });
+        }
+      }
+      await plot(pdiv, ptraces, { xaxis: { title: { text: "frequency (Hz)" } }, yaxis: { title: { text: "phase (deg)" } }, height: 400 });
+    }
   }
 }
