@@ -227,6 +227,27 @@ def _alternative(winner: FitResult, others: Sequence[FitResult]) -> FitResult | 
     return None
 
 
+def _without_each(setting: Setting, obs: Observations, best: FitResult, use_speed: bool) -> list[FitResult]:
+    """The winner refitted without each of its components in turn, from its own solution.
+
+    The sub-models met during the search were fitted from other starts (and a growth step's
+    gain can come from re-optimising the other components rather than from the new one, which
+    then sits at its neutral value): warm-started, they show what each component really adds.
+    """
+    comps = best.hypothesis.components
+    if len(comps) < 2:
+        return []
+    parts = best.hypothesis.split(best.x)
+    out = []
+    for j in range(len(comps)):
+        sub = Hypothesis(comps[:j] + comps[j + 1:])
+        start = np.concatenate([np.asarray(p, dtype=float) for i, p in enumerate(parts) if i != j])
+        fit = fit_hypothesis(setting, obs, sub, bias=best.extra.get("bias"), use_speed=use_speed, start=start)
+        if fit.feasible:
+            out.append(fit)
+    return out
+
+
 def _parsimonious(best: FitResult, fits: Sequence[FitResult]) -> FitResult:
     """The smallest sub-model of ``best`` that is not significantly worse (backward elimination)."""
     mine = {c.label for c in best.hypothesis.components}
@@ -415,11 +436,14 @@ def diagnose(experiment: Experiment, analysis: ExperimentAnalysis | None = None,
             continue
         seen.add(f.hypothesis.label)
         bias = estimator_bias(setting, f.hypothesis.model(f.x), obs, per_condition=12)
-        leaders.append(fit_hypothesis(setting, obs, f.hypothesis, bias=bias, use_speed=use_speed, start=f.x))
+        leader = fit_hypothesis(setting, obs, f.hypothesis, bias=bias, use_speed=use_speed, start=f.x)
+        leader.extra["bias"] = bias
+        leaders.append(leader)
         if len(leaders) == 3:
             break
     leaders.sort(key=lambda f: f.bic)
-    simplest = _parsimonious(leaders[0], leaders + fits)
+    step(0.9, "dropping components the winner does not need")
+    simplest = _parsimonious(leaders[0], leaders + fits + _without_each(setting, obs, leaders[0], use_speed))
     if simplest is not leaders[0]:
         if simplest not in leaders:
             bias = estimator_bias(setting, simplest.hypothesis.model(simplest.x), obs, per_condition=12)

@@ -48,3 +48,21 @@ def test_another_bicycle_with_long_tyre_relaxation(tmp_path, benchmark):
     (tyre,) = [e for e in report["ranking"][0]["effects"] if e["effect"] == "tire_lateral_slip"]
     assert tyre["parameters"]["relaxation_length"] == pytest.approx(0.25, rel=0.15)
     assert tyre["parameters"]["cornering_stiffness"] == pytest.approx(12.0, rel=0.15)
+
+
+@pytest.mark.slow
+def test_two_concealed_effects_and_nothing_else(tmp_path, thesis_plant):
+    # delay and viscous friction together: both named and sized, and no third component. Before the
+    # warm-started backward elimination a parameter error (xH +1.4 %) rode along: its growth step's
+    # gain came from re-optimising the other two, and the stale sub-model fits could not show it
+    from refbike.diagnosis.effects import ControlDelay, SteerViscousFriction
+    from refbike.diagnosis.report import diagnose
+    from refbike.diagnosis.synthetic import generate_experiment
+    from refbike.trials.manifest import load_experiment
+
+    gen = generate_experiment(tmp_path, thesis_plant, [ControlDelay(0.012), SteerViscousFriction(0.3)], seed=31)
+    report = diagnose(load_experiment(gen.manifest))
+    top = {e["effect"]: e["parameters"] for e in report["ranking"][0]["effects"]}
+    assert set(top) == {"control_delay", "steer_viscous_friction"}, top
+    assert top["control_delay"]["tau"] == pytest.approx(0.012, rel=0.15)
+    assert top["steer_viscous_friction"]["c"] == pytest.approx(0.3, rel=0.15)
