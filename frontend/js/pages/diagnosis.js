@@ -119,35 +119,26 @@ async function drawComparison(box, cmp, bestLabel) {
     await weavePlot("diag-cmp-omega", "omega", "Weave frequency ω", "ω (rad/s)");
   }
   if (cmp.bode?.length) {
-    const div = plotDiv("diag-cmp-bode", `Gains from hand torque: trials, nominal model and ${bestLabel}`);
-    panel.append(div);
-    const traces = [];
-    for (const ctl of [...new Set(cmp.bode.map((b) => b.controller))]) {
-      const rows = cmp.bode.filter((b) => b.controller === ctl);
-      const x = rows.map((b) => b.frequency_hz);
-      for (const [key, label, symbol] of [["lean_rate_db", "lean rate", "circle"], ["fork_angle_db", "fork angle", "square"]]) {
-        traces.push({ type: "scatter", mode: "markers", name: `${label} trials, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b[key]),
-          error_y: { type: "data", array: rows.map((b) => b.scatter_db), visible: true }, marker: { color: COLOUR[ctl], symbol, size: 8 }, meta: { series: "measured", controller: ctl, output: key } },
-        { type: "scatter", mode: "lines", name: `${label} nominal, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.nominal[key]), line: { color: COLOUR[ctl], dash: "dash" }, meta: { series: "nominal", controller: ctl, output: key } },
-        { type: "scatter", mode: "lines", name: `${label} best, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.best[key]), line: { color: COLOUR[ctl] }, meta: { series: "best", controller: ctl, output: key } });
-      }
-    }
-    await plot(div, traces, { xaxis: { title: { text: "frequency (Hz)" } }, yaxis: { title: { text: "gain (dB)" } }, height: 400 });
-    if (cmp.bode.some((b) => b.lean_rate_deg != null)) {
-      const pdiv = plotDiv("diag-cmp-phase", `Phases relative to hand torque: trials, nominal model and ${bestLabel}`);
-      panel.append(pdiv);
-      const ptraces = [];
+    // per controller, lean rate and fork angle: trials (with scatter), nominal (dashed), best (solid)
+    const bodePlot = async (id, title, keys, scatterKey, unit) => {
+      const div = plotDiv(id, `${title}: trials, nominal model and ${bestLabel}`);
+      panel.append(div);
+      const traces = [];
       for (const ctl of [...new Set(cmp.bode.map((b) => b.controller))]) {
-        const rows = cmp.bode.filter((b) => b.controller === ctl && b.lean_rate_deg != null);
+        const rows = cmp.bode.filter((b) => b.controller === ctl && b[keys[0]] != null);
         const x = rows.map((b) => b.frequency_hz);
-        for (const [key, label, symbol] of [["lean_rate_deg", "lean rate", "circle"], ["fork_angle_deg", "fork angle", "square"]]) {
-          ptraces.push({ type: "scatter", mode: "markers", name: `${label} trials, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b[key]),
-            error_y: { type: "data", array: rows.map((b) => b.scatter_deg), visible: true }, marker: { color: COLOUR[ctl], symbol, size: 8 }, meta: { series: "measured", controller: ctl, output: key } },
+        for (const [key, label, symbol] of [[keys[0], "lean rate", "circle"], [keys[1], "fork angle", "square"]]) {
+          traces.push({ type: "scatter", mode: "markers", name: `${label} trials, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b[key]),
+            error_y: { type: "data", array: rows.map((b) => b[scatterKey]), visible: true }, marker: { color: COLOUR[ctl], symbol, size: 8 }, meta: { series: "measured", controller: ctl, output: key } },
           { type: "scatter", mode: "lines", name: `${label} nominal, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.nominal[key]), line: { color: COLOUR[ctl], dash: "dash" }, meta: { series: "nominal", controller: ctl, output: key } },
           { type: "scatter", mode: "lines", name: `${label} best, ${CTL[ctl] || ctl}`, x, y: rows.map((b) => b.best[key]), line: { color: COLOUR[ctl] }, meta: { series: "best", controller: ctl, output: key } });
         }
       }
-      await plot(pdiv, ptraces, { xaxis: { title: { text: "frequency (Hz)" } }, yaxis: { title: { text: "phase (deg)" } }, height: 400 });
+      await plot(div, traces, { xaxis: { title: { text: "frequency (Hz)" } }, yaxis: { title: { text: unit } }, height: 400 });
+    };
+    await bodePlot("diag-cmp-bode", "Gains from hand torque", ["lean_rate_db", "fork_angle_db"], "scatter_db", "gain (dB)");
+    if (cmp.bode.some((b) => b.lean_rate_deg != null)) {
+      await bodePlot("diag-cmp-phase", "Phases relative to hand torque", ["lean_rate_deg", "fork_angle_deg"], "scatter_deg", "phase (deg)");
     }
   }
 }
