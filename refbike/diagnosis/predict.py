@@ -21,7 +21,7 @@ from refbike.dynamics.controllers import Controller
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
 from refbike.trials.frequency_response import sine_fit_response
-from refbike.trials.weave_fit import fit_weave
+from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
 from .effects import EffectLoop, Perturbation
@@ -249,7 +249,7 @@ def _usable(fit: Any) -> bool:
     same window of a recording would give. Every other reason (no oscillation, a bound reached,
     too short a window) still refuses it.
     """
-    return bool(fit.accepted or (fit.reasons and all(" is too uncertain " in r for r in fit.reasons)
+    return bool(fit.accepted or (fit.reasons and all(TOO_UNCERTAIN in r for r in fit.reasons)
                                  and np.isfinite(fit.sigma) and np.isfinite(fit.omega)))
 
 

@@ -24,7 +24,7 @@ from scipy import optimize, stats
 
 from .errors import FitRefused
 
-__all__ = ["WeaveFit", "fit_weave", "weave_model", "THESIS_P0", "METHODS"]
+__all__ = ["WeaveFit", "fit_weave", "weave_model", "THESIS_P0", "METHODS", "TOO_UNCERTAIN"]
 
 METHODS = ("default", "thesis")
 #: start of the thesis's fits as (sigma, omega, c1, c2, c3); its scripts used values close to these
@@ -32,6 +32,8 @@ THESIS_P0: tuple[float, float, float, float, float] = (-2.0, 8.0, 0.0, 1.0, 1.0)
 SIGMA_BOUNDS = (-30.0, 15.0)   # rad/s
 OMEGA_BOUNDS = (0.5, 40.0)     # rad/s
 MIN_R_SQUARED = 0.8
+#: the words every refusal for a too-wide interval carries (the only refusals that judge the noise)
+TOO_UNCERTAIN = "is too uncertain"
 
 
 def weave_model(t: ArrayLike, sigma: float, omega: float, c1: float, c2: float, c3: float) -> NDArray[np.float64]:
@@ -171,9 +173,9 @@ def _check(p: NDArray[np.float64], ci_sigma: tuple[float, float], ci_omega: tupl
         reasons.append("the parameters are not identifiable from this window (singular covariance)")
     else:
         if (ci_omega[1] - ci_omega[0]) / 2 > 0.25 * abs(omega):
-            reasons.append(f"omega is too uncertain (95 % CI {ci_omega[0]:.2f} to {ci_omega[1]:.2f} rad/s)")
+            reasons.append(f"omega {TOO_UNCERTAIN} (95 % CI {ci_omega[0]:.2f} to {ci_omega[1]:.2f} rad/s)")
         if (ci_sigma[1] - ci_sigma[0]) / 2 > max(1.5, 0.5 * abs(sigma)):
-            reasons.append(f"sigma is too uncertain (95 % CI {ci_sigma[0]:.2f} to {ci_sigma[1]:.2f} rad/s)")
+            reasons.append(f"sigma {TOO_UNCERTAIN} (95 % CI {ci_sigma[0]:.2f} to {ci_sigma[1]:.2f} rad/s)")
     return reasons
 
 
