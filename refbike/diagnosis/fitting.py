@@ -21,8 +21,8 @@ from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.parameters import REQUIRED_NAMES, ParameterSet
 
 from .effects import Effect, make_effect, perturbation
-from .observations import SCATTER_FLOOR, Observations, wrap_deg
-from .predict import Model, Prediction, Setting, error_measures, predict
+from .observations import Observations
+from .predict import Model, Prediction, Setting, error_measures, phase_residuals, predict
 
 __all__ = ["Component", "Hypothesis", "FitResult", "single_components", "fit_hypothesis", "residuals", "LOSS_SCALE"]
 
@@ -144,12 +144,9 @@ def residuals(obs: Observations, pred: Prediction, use_speed: bool) -> NDArray[n
         (np.array([o.lean_rate_db for o in obs.bode]) - pred.lean_rate_db) / sc["bode_db"],
         (np.array([o.fork_angle_db for o in obs.bode]) - pred.fork_angle_db) / sc["bode_db"],
     ]
-    if obs.bode and pred.lean_rate_deg.size == len(obs.bode):
-        # phases: wrapped differences; a window without a measured phase contributes 0
-        for measured, predicted in (([o.lean_rate_deg for o in obs.bode], pred.lean_rate_deg),
-                                    ([o.fork_angle_deg for o in obs.bode], pred.fork_angle_deg)):
-            d = wrap_deg(np.asarray(measured) - predicted) / sc.get("bode_deg", SCATTER_FLOOR["bode_deg"])
-            parts.append(np.where(np.isfinite(measured), d, 0.0))
+    phases = phase_residuals(obs, pred)
+    if phases is not None:  # a window without a measured phase contributes 0
+        parts += [np.nan_to_num(d / obs.phase_scatter, nan=0.0) for d in phases]
     if use_speed:
         parts.append((obs.speed_logged - pred.speed_logged) / sc["speed"])
     r = np.concatenate(parts)

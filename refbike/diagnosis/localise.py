@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from .observations import SCATTER_FLOOR, Observations, wrap_deg
-from .predict import Prediction
+from .observations import Observations
+from .predict import Prediction, phase_residuals
 
 __all__ = ["localise", "Z_THRESHOLD"]
 
@@ -29,10 +29,11 @@ def _condition_means(keys: list[float], values: np.ndarray) -> tuple[np.ndarray,
     return uniq, means, counts
 
 
-def _scatter(sc: dict[str, float], name: str) -> float:
+def _scatter(obs: Observations, name: str) -> float:
     """Trial-to-trial scatter of an observable (rad/s, dB or deg)."""
     if name.endswith("_phase"):
-        return sc.get("bode_deg", SCATTER_FLOOR["bode_deg"])
+        return obs.phase_scatter
+    sc = obs.scatter
     return sc["sigma"] if name == "weave_real" else sc["omega"] if name == "weave_imag" else sc["bode_db"]
 
 
@@ -67,8 +68,8 @@ def localise(obs: Observations, pred: Prediction, threshold: float = Z_THRESHOLD
         ``controller``, ``where`` (range and unit), ``size`` (mean observed - predicted, rad/s, dB
         or deg) and ``z``.
     """
-    sc = obs.scatter
     statements: list[dict[str, Any]] = []
+    phases = phase_residuals(obs, pred)
     per_ctl: dict[str, dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     for ctl in obs.controllers():
         w = [i for i, o in enumerate(obs.weave) if o.controller == ctl]
@@ -85,15 +86,13 @@ def localise(obs: Observations, pred: Prediction, threshold: float = Z_THRESHOLD
             series["lean_rate_gain"] = _condition_means(freqs, lean)
             series["fork_angle_gain"] = _condition_means(freqs, fork)
             series["gain_ratio"] = _condition_means(freqs, lean - fork)
-            if pred.lean_rate_deg.size == len(obs.bode):
-                for name, measured, predicted in (("lean_rate_phase", [obs.bode[i].lean_rate_deg for i in b], pred.lean_rate_deg[b]),
-                                                  ("fork_angle_phase", [obs.bode[i].fork_angle_deg for i in b], pred.fork_angle_deg[b])):
-                    d = wrap_deg(np.asarray(measured) - predicted)
-                    if np.all(np.isfinite(d)):
-                        series[name] = _condition_means(freqs, d)
+            if phases is not None:
+                for name, d in zip(("lean_rate_phase", "fork_angle_phase"), phases):
+                    if np.all(np.isfinite(d[b])):
+                        series[name] = _condition_means(freqs, d[b])
         per_ctl[ctl] = series
         for name, (x, mean, n) in series.items():
-            s = _scatter(sc, name)
+            s = _scatter(obs, name)
             if name == "gain_ratio":
                 s = s * np.sqrt(2.0)
             unit = "m/s" if name.startswith("weave") else "Hz"
@@ -109,7 +108,7 @@ def localise(obs: Observations, pred: Prediction, threshold: float = Z_THRESHOLD
                 continue
             io, ii = np.searchsorted(x_off, common), np.searchsorted(x_on, common)
             diff = m_on[ii] - m_off[io]
-            s = _scatter(sc, name)
+            s = _scatter(obs, name)
             se = s * np.sqrt(1 / n_on[ii] + 1 / n_off[io])
             unit = "m/s" if name.startswith("weave") else "Hz"
             statements += _runs(common, common, diff, diff / se, f"{name}_on_minus_off", "mm-sil", unit, threshold)

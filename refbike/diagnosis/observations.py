@@ -95,6 +95,11 @@ class Observations:
     rejected: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def phase_scatter(self) -> float:
+        """Trial-to-trial scatter of the Bode phases, deg (the floor when not estimated)."""
+        return float(self.scatter.get("bode_deg", SCATTER_FLOOR["bode_deg"]))
+
     def controllers(self) -> list[str]:
         return sorted({o.controller for o in self.weave} | {o.controller for o in self.bode})
 

@@ -27,7 +27,8 @@ from .discrete import discrete_bode, discrete_weave, forced_response, free_respo
 from .effects import EffectLoop, Perturbation
 from .observations import Observations, wrap_deg
 
-__all__ = ["CachedController", "Setting", "Model", "Prediction", "predict", "estimator_bias", "error_measures"]
+__all__ = ["CachedController", "Setting", "Model", "Prediction", "predict", "estimator_bias", "error_measures",
+           "phase_residuals"]
 
 
 class CachedController:
@@ -118,6 +119,16 @@ class Prediction:
     speed_logged: NDArray[np.float64]
     lean_rate_deg: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
     fork_angle_deg: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+
+
+def phase_residuals(obs: Observations, pred: Prediction) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Measured minus predicted Bode phases (lean rate, fork angle), wrapped to [-180, 180) deg;
+    NaN where a window has no measured phase. None when the prediction carries no phases."""
+    if not obs.bode or pred.lean_rate_deg.size != len(obs.bode):
+        return None
+    lean = wrap_deg(np.array([o.lean_rate_deg for o in obs.bode]) - pred.lean_rate_deg)
+    fork = wrap_deg(np.array([o.fork_angle_deg for o in obs.bode]) - pred.fork_angle_deg)
+    return lean, fork
 
 
 def _conditions(obs: Observations) -> tuple[dict[tuple[str, float], list[int]], dict[tuple[str, float, float], list[int]]]:

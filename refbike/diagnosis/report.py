@@ -185,7 +185,7 @@ def comparison(obs: Observations, nominal: Prediction, best: Prediction) -> dict
                      "fork_angle_db": mean([obs.bode[i].fork_angle_db for i in idx]),
                      "lean_rate_deg": angle([obs.bode[i].lean_rate_deg for i in idx]),
                      "fork_angle_deg": angle([obs.bode[i].fork_angle_deg for i in idx]),
-                     "scatter_db": obs.scatter["bode_db"], "scatter_deg": obs.scatter.get("bode_deg"),
+                     "scatter_db": obs.scatter["bode_db"], "scatter_deg": obs.phase_scatter,
                      "nominal": {"lean_rate_db": mean(nominal.lean_rate_db[idx]), "fork_angle_db": mean(nominal.fork_angle_db[idx]),
                                  **phases(nominal, idx)},
                      "best": {"lean_rate_db": mean(best.lean_rate_db[idx]), "fork_angle_db": mean(best.fork_angle_db[idx]),
