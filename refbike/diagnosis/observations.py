@@ -129,15 +129,12 @@ def _bode_scatter(bode: tuple[BodeObservation, ...], phase: bool = False) -> flo
     """
     groups: dict[Any, list[float]] = {}
     for o in bode:
-        if phase:
-            if np.isfinite(o.lean_rate_deg) and np.isfinite(o.fork_angle_deg):
-                # unwrapped about the file's first window, so a spread across +-180 deg is not 360
-                first = next(b for b in bode if b.file == o.file)
-                groups.setdefault((o.file, "lean"), []).append(first.lean_rate_deg + float(wrap_deg(o.lean_rate_deg - first.lean_rate_deg)))
-                groups.setdefault((o.file, "fork"), []).append(first.fork_angle_deg + float(wrap_deg(o.fork_angle_deg - first.fork_angle_deg)))
-        else:
-            groups.setdefault((o.file, "lean"), []).append(o.lean_rate_db)
-            groups.setdefault((o.file, "fork"), []).append(o.fork_angle_db)
+        values = (o.lean_rate_deg, o.fork_angle_deg) if phase else (o.lean_rate_db, o.fork_angle_db)
+        for output, value in zip(("lean", "fork"), values):
+            if np.isfinite(value):
+                groups.setdefault((o.file, output), []).append(float(value))
+    if phase:  # about each file's first window, so a spread across +-180 deg is not 360
+        groups = {k: [v[0] + float(wrap_deg(x - v[0])) for x in v] for k, v in groups.items()}
     # robust pooling: one transient window in a file must not inflate everyone's scatter
     devs = [d for v in groups.values() if len(v) >= 2
             for d in (np.asarray(v) - np.median(v)) * np.sqrt(len(v) / (len(v) - 1))]

@@ -81,3 +81,14 @@ def test_comparison_phases_are_circular_means() -> None:
     assert abs(b["lean_rate_deg"]) == pytest.approx(180.0) and b["fork_angle_deg"] == pytest.approx(-15.0)
     assert b["best"]["lean_rate_deg"] == pytest.approx(170.0) and b["nominal"]["lean_rate_deg"] is None
     assert b["scatter_deg"] == 3.0
+
+
+def test_phase_scatter_pools_repeated_windows_across_the_wrap() -> None:
+    # three windows of one file at 179, -179 and 178 deg spread by ~1.5 deg, not 200; a window
+    # without a measured phase is left out rather than spoiling its file's reference
+    from refbike.diagnosis.observations import _bode_scatter
+    nan = float("nan")
+    rows = [(nan, nan), (179.0, -10.0), (-179.0, -11.0), (178.0, -9.0), (10.0, 20.0), (12.0, 21.0)]
+    bode = tuple(BodeObservation("sil", 4.0, 2.0, -10.0, -20.0, 0.5, "a" if i < 4 else "b", lean_rate_deg=lean,
+                                 fork_angle_deg=fork) for i, (lean, fork) in enumerate(rows))
+    assert 0.5 < _bode_scatter(bode, phase=True) < 3.0
