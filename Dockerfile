@@ -8,7 +8,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 
 WORKDIR /app
 COPY pyproject.toml alembic.ini ./
-COPY refbike ./refbike
+COPY backend ./backend
+COPY frontend ./frontend
 COPY device_bridge ./device_bridge
 COPY migrations ./migrations
 RUN pip install -e . \

@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
+from importlib.resources import files
 from pathlib import Path
 
 from alembic import command
 from alembic.config import Config
 
-__all__ = ["PROJECT_ROOT", "alembic_config", "upgrade", "downgrade", "current_revision"]
+__all__ = ["MIGRATIONS_DIR", "alembic_config", "upgrade", "downgrade", "current_revision"]
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
+#: ``migrations/``, shipped inside the package (``refbike/migrations`` links to the top-level folder)
+MIGRATIONS_DIR = Path(str(files("refbike") / "migrations"))
 
 
 def alembic_config(url: str) -> Config:
-    ini = PROJECT_ROOT / "alembic.ini"
-    cfg = Config(str(ini)) if ini.exists() else Config()
-    cfg.set_main_option("script_location", str(PROJECT_ROOT / "migrations"))
+    """Alembic's configuration for ``url``, with the packaged migrations as its script location."""
+    if not (MIGRATIONS_DIR / "env.py").is_file():
+        raise RuntimeError(f"the package's migrations are missing (looked in {MIGRATIONS_DIR}); reinstall refbike")
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
     cfg.attributes["url"] = url
     return cfg
 

@@ -12,7 +12,6 @@ from sqlalchemy.orm import Session
 from refbike.service import auth
 from refbike.service.compute import parse_document, solve_design
 from refbike.service.demo_data import BENCHMARK, THESIS_DESIGN, THESIS_PLANT
-from refbike.service.migrate import PROJECT_ROOT
 from refbike.service.settings import Settings
 from refbike.store import repositories as repo
 from refbike.store.models import Bicycle, Design, Device, User
@@ -21,13 +20,9 @@ __all__ = ["thesis_plant_document", "load_demo_data", "ensure_demo_admin", "DEMO
 
 DEMO_ADMIN = "admin"
 SIMULATED_BIKE = "simulated bike"
-SHARED_PLANT = PROJECT_ROOT.parent / "shared" / "data" / "sbw-thesis-2024" / "plant.json"
 
-
-def thesis_plant_document(path: Path = SHARED_PLANT) -> dict[str, Any]:
-    """The thesis bicycle from ``../shared`` when present, else the copy shipped in the package."""
-    if path.exists():
-        return json.loads(path.read_text())
+def thesis_plant_document() -> dict[str, Any]:
+    """A fresh copy of the thesis bicycle shipped in the package (equal to ``shared``'s ``plant.json``)."""
     return json.loads(json.dumps(THESIS_PLANT))
 
 

@@ -6,6 +6,7 @@ catch-all route shadows ``/api`` (unknown API paths keep answering with problem 
 
 from __future__ import annotations
 
+from importlib.resources import files
 from pathlib import Path
 
 from fastapi import FastAPI
@@ -14,7 +15,8 @@ from fastapi.staticfiles import StaticFiles
 
 __all__ = ["FRONTEND_DIR", "plotly_js_path", "mount_frontend"]
 
-FRONTEND_DIR = Path(__file__).resolve().parents[2] / "frontend"
+#: ``frontend/``, shipped inside the package (``refbike/frontend`` links to the top-level folder)
+FRONTEND_DIR = Path(str(files("refbike") / "frontend"))
 
 
 def plotly_js_path() -> Path | None:
@@ -28,10 +30,16 @@ def plotly_js_path() -> Path | None:
 
 
 def mount_frontend(app: FastAPI, folder: Path = FRONTEND_DIR) -> None:
-    """Add the UI routes to ``app`` (a no-op when ``folder`` has no index.html)."""
+    """Add the UI routes to ``app``.
+
+    Raises
+    ------
+    RuntimeError
+        When ``folder`` has no ``index.html``: a service without its pages must not start quietly.
+    """
     index = folder / "index.html"
-    if not index.exists():
-        return
+    if not index.is_file():
+        raise RuntimeError(f"the browser UI is missing (no index.html in {folder}); reinstall refbike")
     no_store = {"Cache-Control": "no-cache"}
 
     @app.get("/", include_in_schema=False)
