@@ -4,7 +4,8 @@
   the protocol is documented in ``device_bridge/PROTOCOL.md``.
 - ``transport``: requests over any pyserial URL with deadlines, bounded retries, reconnects.
 - ``push``: stage, verify, activate a ``GainTable``; returns a ``PushResult`` for the push log.
-- ``telemetry``: record TELEMETRY frames or the legacy CSV stream into Teensy-format logs.
+- ``telemetry``: record TELEMETRY frames or the legacy CSV stream into Teensy logs (the log format
+  itself is ``refbike.trials``'s: ``teensy_log`` reads it, ``teensy_writer`` writes it).
 - ``simbike``: a simulated bike (``python -m device_bridge.simbike --listen socket://HOST:PORT``).
 - ``firmware/``: C++ reference code for the Teensy (frame decoder, table store, interpolation).
 """
@@ -39,8 +40,9 @@ from device_bridge.push import (
     set_controller,
 )
 from device_bridge.table import MAX_ROWS, TABLE_SCHEMA_ID, GainTable
-from device_bridge.telemetry import TEENSY_HEADER, CsvStreamRecorder, FramedTelemetryRecorder
+from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
 from device_bridge.transport import SerialTransport
+from refbike.trials.teensy_writer import TEENSY_HEADER
 
 __all__ = [
     "BridgeError",

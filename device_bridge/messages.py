@@ -13,6 +13,7 @@ from typing import ClassVar
 
 from device_bridge.errors import MessageError
 from device_bridge.framing import MAX_BODY, Frame, encode_frame
+from refbike.trials.recording import TEENSY_COLUMNS
 
 __all__ = [
     "PROTOCOL_VERSION",
@@ -57,12 +58,9 @@ major (``framing.PROTOCOL_MAJOR``) in every frame."""
 CHUNK_DATA_MAX = 240
 """Largest table-image slice in one STAGE_CHUNK, bytes."""
 
-TELEMETRY_COLUMNS = (
-    "sil_command", "speed", "lean_angle", "lean_rate", "hand_angle", "fork_angle", "fork_rate",
-    "lean_torque", "hand_torque", "x_acceleration", "y_acceleration", "command_fork",
-    "command_hand",
-)  # fmt: skip
-"""The Teensy log columns, in order (SI units, radians, N m, m/s^2)."""
+TELEMETRY_COLUMNS = TEENSY_COLUMNS
+"""The Teensy log columns, in order (SI units, radians, N m, m/s^2); a TELEMETRY frame carries one
+row of them (the log format's home is ``refbike.trials``)."""
 
 
 class MessageType(IntEnum):

@@ -1,9 +1,7 @@
-"""Telemetry recording in the Teensy log format.
+"""Telemetry recording into Teensy logs.
 
-The format (domain brief section 4): one header line, then one row per 100 Hz loop of the 13
-``TELEMETRY_COLUMNS``, comma-separated, 5 decimals, ``\\n`` line ends, no time column.
-
-Two sources:
+The log format (header, columns, 5-decimal rows, atomic writing) lives in
+:mod:`refbike.trials.teensy_writer`, beside its reader; this module only feeds it. Two sources:
 
 - ``FramedTelemetryRecorder``: TELEMETRY frames from a bike that speaks the protocol (the
   simulated bike, or firmware built on ``device_bridge/firmware``);
@@ -15,108 +13,20 @@ Both write to ``<path>.part`` and rename on ``stop()``, so a trial file is never
 
 from __future__ import annotations
 
-import math
 import os
 import threading
-from collections.abc import Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import serial
 
-from device_bridge.errors import BridgeError, LinkError, ProtocolError
-from device_bridge.messages import Ack, Message, Telemetry, TelemetryControl, TELEMETRY_COLUMNS
+from device_bridge.errors import BridgeError, LinkError
+from device_bridge.messages import Ack, Message, Telemetry, TelemetryControl
 from device_bridge.transport import SerialTransport
+from refbike.trials.teensy_log import parse_teensy_row
+from refbike.trials.teensy_writer import TeensyLogWriter
 
-__all__ = [
-    "TEENSY_HEADER",
-    "format_teensy_row",
-    "parse_teensy_row",
-    "TeensyLogWriter",
-    "FramedTelemetryRecorder",
-    "CsvStreamRecorder",
-    "trial_file_name",
-]
-
-TEENSY_HEADER = ",".join(TELEMETRY_COLUMNS)
-
-
-def trial_file_name(kind: str, table_on: bool, speed_mps: float, frequency_hz: float | None = None) -> str:
-    """The thesis's file-name convention, which carries what the log itself does not.
-
-    ``eigen_{mm|normal}_sil6.5n2_{speed}kph.log`` for impulse trials and
-    ``bode_{mm|normal}_{speed}mps_{f}Hz.log`` for sine trials (``mm``: gain table on).
-
-    Parameters
-    ----------
-    kind : {"impulse", "sine"}
-    table_on : bool
-        Model matching (the gain table) on, or SIL only.
-    speed_mps : float
-        Treadmill speed, m/s.
-    frequency_hz : float, optional
-        Sine frequency, Hz (sine trials only).
-    """
-    controller = "mm" if table_on else "normal"
-    if kind == "impulse":
-        return f"eigen_{controller}_sil6.5n2_{round(speed_mps * 3.6, 2):g}kph.log"
-    if kind == "sine" and frequency_hz is not None:
-        hz = f"{frequency_hz:.2f}".rstrip("0")
-        return f"bode_{controller}_{round(speed_mps, 2):g}mps_{hz}{'0' if hz.endswith('.') else ''}Hz.log"
-    raise ValueError(f"kind must be 'impulse', or 'sine' with a frequency; got {kind!r}, {frequency_hz!r}")
-
-
-def format_teensy_row(values: Sequence[float]) -> str:
-    """One log line without its newline: 13 values with 5 decimals."""
-    if len(values) != len(TELEMETRY_COLUMNS):
-        raise ProtocolError(f"a Teensy row has {len(TELEMETRY_COLUMNS)} values, got {len(values)}")
-    return ",".join(f"{0.0 if not math.isfinite(v) else v:.5f}" for v in values)
-
-
-def parse_teensy_row(line: str) -> tuple[float, ...] | None:
-    """The 13 values of a data line, or None for the header, blank or garbled lines."""
-    parts = line.strip().split(",")
-    if len(parts) != len(TELEMETRY_COLUMNS):
-        return None
-    try:
-        return tuple(float(part) for part in parts)
-    except ValueError:
-        return None
-
-
-class TeensyLogWriter:
-    """Writes a Teensy log atomically: rows go to ``path.part``, ``close()`` renames it.
-
-    Attributes
-    ----------
-    rows_written : int
-    """
-
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = Path(path)
-        self._part = self.path.with_name(self.path.name + ".part")
-        self._file: IO[str] | None = open(self._part, "w", encoding="ascii", newline="\n")
-        self._file.write(TEENSY_HEADER + "\n")
-        self.rows_written = 0
-        self._lock = threading.Lock()
-
-    def write_row(self, values: Sequence[float]) -> None:
-        with self._lock:
-            if self._file is None:
-                return
-            self._file.write(format_teensy_row(values) + "\n")
-            self.rows_written += 1
-
-    def close(self) -> Path:
-        """Flush, fsync and rename into place; return the final path."""
-        with self._lock:
-            if self._file is not None:
-                self._file.flush()
-                os.fsync(self._file.fileno())
-                self._file.close()
-                self._file = None
-                os.replace(self._part, self.path)
-        return self.path
+__all__ = ["FramedTelemetryRecorder", "CsvStreamRecorder"]
 
 
 class FramedTelemetryRecorder:

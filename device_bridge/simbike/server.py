@@ -18,7 +18,7 @@ from typing import Literal
 
 from device_bridge.messages import SimFault
 from device_bridge.simbike.firmware import SimulatedFirmware
-from device_bridge.telemetry import TEENSY_HEADER, format_teensy_row
+from refbike.trials.teensy_writer import TEENSY_HEADER, format_teensy_row
 
 __all__ = ["FaultPlan", "FaultCounts", "BikeServer"]
 

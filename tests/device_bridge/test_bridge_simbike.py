@@ -141,7 +141,8 @@ def test_command_line_bike_takes_a_push_and_streams(where: tuple[str, ...], tmp_
 
 
 def test_command_line_csv_mode_is_recorded_in_the_teensy_format(tmp_path: Path) -> None:
-    from device_bridge.telemetry import TEENSY_HEADER, CsvStreamRecorder
+    from device_bridge.telemetry import CsvStreamRecorder
+    from refbike.trials.teensy_writer import TEENSY_HEADER
 
     process, url = _start_cli("--listen", "socket://127.0.0.1:0", "--csv", "--impulse-every", "0.2")
     try:
@@ -166,14 +167,15 @@ def test_bad_fault_spec_is_reported() -> None:
 def test_recorded_impulse_trial_shows_the_sampled_weave(tmp_path: Path) -> None:
     """Analyse a recorded simulated trial as the thesis did a real one: the lean rate after a push
     oscillates at the weave frequency of the (sampled) plant + SIL loop."""
-    from device_bridge.telemetry import FramedTelemetryRecorder, trial_file_name
+    from device_bridge.telemetry import FramedTelemetryRecorder
+    from refbike.trials.filenames import trial_file_name
 
     speed = 4.0
     expected = _closed_loop_weave(SimulatedBicycle(), speed)
     firmware = SimulatedFirmware(SimulatedBicycle(speed=speed), seed=4)
     with BikeServer(firmware, baudrate=115200) as server, SerialTransport(server.url) as transport:
         recorder = FramedTelemetryRecorder(transport)
-        recorder.start(tmp_path / trial_file_name("impulse", False, speed))
+        recorder.start(tmp_path / trial_file_name("impulse", "sil", speed))
         transport.request(Perturb(PerturbationKind.IMPULSE, 8.0, 0.0, 0.05), Ack)
         time.sleep(1.2)
         path = recorder.stop()

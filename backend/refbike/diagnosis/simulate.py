@@ -19,10 +19,7 @@ The push of an impulse trial is a short lean-torque pulse; it is *not* measured 
 
 from __future__ import annotations
 
-import io
-import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -33,6 +30,7 @@ from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
 from refbike.dynamics.whipple import benchmark_matrices
 from refbike.trials.recording import TEENSY_COLUMNS, Recording, TrialMetadata
+from refbike.trials.teensy_writer import format_teensy_log, write_teensy_log  # the simulated bike's log, in the one format
 
 from .effects import Perturbation, plant_state_space
 
@@ -229,20 +227,3 @@ def sine_trial(nominal: ParameterSet, controller: Controller, speed: float, freq
     return simulate(nominal, controller, speed, duration, perturbation=perturbation,
                     hand_torque=lambda t: amplitude * np.sin(2 * np.pi * frequency_hz * t), metadata=meta,
                     **kwargs)  # type: ignore[arg-type]
-
-
-def format_teensy_log(recording: Recording) -> str:
-    """The recording as Teensy log text: header line, 13 columns, 5 decimals, no time column."""
-    data = np.column_stack([recording[c] for c in TEENSY_COLUMNS])
-    buf = io.StringIO()
-    buf.write(",".join(TEENSY_COLUMNS) + "\n")
-    np.savetxt(buf, np.round(data, 5) + 0.0, fmt="%.5f", delimiter=",")
-    return buf.getvalue()
-
-
-def write_teensy_log(recording: Recording, path: str | os.PathLike[str]) -> Path:
-    """Write ``recording`` as a Teensy log file; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(format_teensy_log(recording), encoding="ascii")
-    return path

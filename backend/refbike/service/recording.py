@@ -27,6 +27,7 @@ from typing import Any
 
 from refbike.service.jobs import JobCancelled, JobContext, JobFailed, job_kind
 from refbike.store.models import Device, Job, Trial
+from refbike.trials.filenames import trial_file_name
 
 __all__ = ["record", "is_legacy_csv", "MAX_DURATION_S", "STOP_KEY"]
 
@@ -135,7 +136,7 @@ def _configure(link: Any, speed_mps: float, controller: str) -> list[str]:
 def record(ctx: JobContext) -> dict[str, Any]:
     """Record a trial from a device and store it (see the module docstring)."""
     from device_bridge.errors import BridgeError
-    from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder, trial_file_name
+    from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
     from device_bridge.transport import SerialTransport
     from refbike.service.problems import Problem
     from refbike.service.routers.trials import parse_trial
@@ -150,7 +151,7 @@ def record(ctx: JobContext) -> dict[str, Any]:
         if device is None:
             raise JobFailed(f"no device {p['device_id']}", "device_id")
         url, device_name, legacy = device.serial_url, device.name, is_legacy_csv(device, p.get("legacy_csv"))
-    filename = trial_file_name(kind, controller == "mm", speed, frequency)
+    filename = trial_file_name(kind, controller, speed, frequency)
     notes: list[str] = []
     stopped_by = "duration"
     with tempfile.TemporaryDirectory(prefix="refbike-record-") as tmp:

@@ -14,6 +14,7 @@ returns nothing: arrays are only assembled after the last line passed every chec
 from __future__ import annotations
 
 import io
+import math
 import os
 from pathlib import Path
 from typing import BinaryIO, Iterator, Sequence
@@ -24,7 +25,7 @@ from ._numeric_block import check_ranges, parse_block
 from .errors import RecordingError
 from .recording import TEENSY_COLUMNS, TEENSY_COLUMNS_11, Recording, TrialMetadata
 
-__all__ = ["read_teensy_log", "parse_teensy_header", "iter_line_blocks", "DEFAULT_SAMPLE_RATE_HZ"]
+__all__ = ["read_teensy_log", "parse_teensy_header", "parse_teensy_row", "iter_line_blocks", "DEFAULT_SAMPLE_RATE_HZ"]
 
 DEFAULT_SAMPLE_RATE_HZ = 100.0
 _CHUNK_BYTES = 4 << 20
@@ -57,6 +58,25 @@ def parse_teensy_header(line: bytes, source: str) -> tuple[str, ...]:
         raise RecordingError(source, f"missing column(s) {', '.join(missing)}: a Teensy log has the 13 columns "
                              "of the domain brief or the older 11 (without x/y_acceleration)", 1)
     return names
+
+
+def parse_teensy_row(line: str) -> tuple[float, ...] | None:
+    """The 13 values of one data line of a live stream, or None for a header, blank or garbled line.
+
+    For a serial stream, where a line cut by a reconnect is skipped rather than refused; files go
+    through :func:`read_teensy_log`. An empty first field (``sil_command`` before the SIL
+    controller ran) reads as 0.0, as in files.
+    """
+    parts = line.strip().split(",")
+    if len(parts) != len(TEENSY_COLUMNS):
+        return None
+    if not parts[0].strip():
+        parts[0] = "0"
+    try:
+        values = tuple(float(part) for part in parts)
+    except ValueError:
+        return None
+    return values if all(math.isfinite(v) for v in values) else None
 
 
 def iter_line_blocks(stream: BinaryIO, chunk_bytes: int = _CHUNK_BYTES) -> Iterator[tuple[bytes, int]]:
