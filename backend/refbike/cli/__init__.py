@@ -18,7 +18,7 @@ from typing import Any, Sequence
 __all__ = ["main", "build_parser", "CliError"]
 
 #: sub-command modules, in the order ``refbike --help`` lists them
-COMMAND_MODULES: tuple[str, ...] = ("serve", "eig", "design", "gains", "analyze", "diagnose", "users")
+COMMAND_MODULES: tuple[str, ...] = ("serve", "eig", "design", "gains", "analyze", "diagnose", "compensate", "validate", "users")
 
 
 class CliError(Exception):

@@ -9,23 +9,35 @@ firmware will run it (linear interpolation in speed, clamped at the ends):
 - ``perturbation_torque``: the fork torque the table demands after a standard lateral push
   (a lean-rate kick, as in the impulse trials) and a standard hand-torque step stays within the
   motor's limit at every speed of the table.
+
+A table with a compensation block (:mod:`refbike.dynamics.compensation`) is judged as the
+firmware runs it, linearised at rest (sensor inverses, motor divisor, friction terms including
+the tanh slope, which is anti-damping there) on the nominal plant, and in addition under any
+other models of the bike the caller names (``models``: e.g. the diagnosed model and that model
+at the edges of its 95 % intervals, as sampled loops); the table must be stable under each
+wherever the intended loop is.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from refbike.dynamics.closed_loop import ClosedLoop
+from refbike.dynamics.compensation import Compensation, CompensatedController
 from refbike.dynamics.gain_table import GainTable, TableController
 from refbike.dynamics.parameters import ParameterSet
 from refbike.dynamics.roots import eigvals
 
-__all__ = ["SafetyLimits", "SafetyCheck", "SafetyReport", "check_gain_table"]
+__all__ = ["SafetyLimits", "SafetyCheck", "SafetyReport", "check_gain_table", "ModelGrowth"]
+
+#: another model of the bike with the table: true speeds (m/s) -> largest real part of its loop's
+#: eigenvalues (1/s) per speed
+ModelGrowth = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 
 @dataclass(frozen=True)
@@ -90,7 +102,7 @@ def _max_real(A: NDArray[np.float64]) -> NDArray[np.float64]:
 def _peak_torque(loop: ClosedLoop, table: GainTable, v: float, limits: SafetyLimits, dt: float = 0.01) -> float:
     A, B = loop.matrices(np.array([v]))
     A, B = A[0], B[0]
-    F, G = table.interpolate(np.array([v]))
+    F, G = loop.controller.gains(np.array([v]))
     F, G = F[0], G[0]
     n = int(limits.horizon / dt)
     Phi = expm(A * dt)
@@ -110,7 +122,8 @@ def _peak_torque(loop: ClosedLoop, table: GainTable, v: float, limits: SafetyLim
 
 
 def check_gain_table(plant: ParameterSet, table: GainTable, intended: Any, limits: SafetyLimits = SafetyLimits(),
-                     n_speeds: int = 200) -> SafetyReport:
+                     n_speeds: int = 200, *, compensation: Compensation | None = None,
+                     models: Mapping[str, ModelGrowth] | None = None, n_model_speeds: int = 40) -> SafetyReport:
     """Run the gate.
 
     Parameters
@@ -124,9 +137,18 @@ def check_gain_table(plant: ParameterSet, table: GainTable, intended: Any, limit
     limits : SafetyLimits
     n_speeds : int
         Speeds checked over the table's range.
+    compensation : Compensation, optional
+        The table's compensation block (the gains are judged as the law applies them).
+    models : mapping of str to ModelGrowth, optional
+        Other models of the bike with this table, by a name the messages use.
+    n_model_speeds : int
+        Speeds checked per model over the table's range.
     """
     checks: list[SafetyCheck] = []
-    F, G = table.F_total, table.G
+    controller: Any = TableController(table) if compensation is None else CompensatedController(TableController(table), compensation)
+    if not (np.all(np.isfinite(table.F_total)) and np.all(np.isfinite(table.G))):
+        return SafetyReport(False, [SafetyCheck("table", False, "the table has non-finite gains")])
+    F, G = controller.gains(table.speeds)
     if not (np.all(np.isfinite(F)) and np.all(np.isfinite(G)) and np.all(np.diff(table.speeds) > 0)):
         return SafetyReport(False, [SafetyCheck("table", False, "the table has non-finite gains or speeds that do not increase")])
     over = [(j, float(np.max(np.abs(F[:, j]))), lim) for j, lim in enumerate(limits.max_feedback) if np.max(np.abs(F[:, j])) > lim]
@@ -140,7 +162,7 @@ def check_gain_table(plant: ParameterSet, table: GainTable, intended: Any, limit
         checks.append(SafetyCheck("gain_limits", True, "every gain within its limit"))
 
     speeds = np.linspace(table.speeds[0], table.speeds[-1], n_speeds)
-    loop = ClosedLoop(plant, TableController(table))
+    loop = ClosedLoop(plant, controller)
     target_stable = _max_real(intended(speeds)) < -limits.stability_margin
     table_real = _max_real(loop(speeds))
     bad = target_stable & ~(table_real < 0)
@@ -150,6 +172,19 @@ def check_gain_table(plant: ParameterSet, table: GainTable, intended: Any, limit
                                   f"loop is stable (largest real part {table_real[bad].max():.3g} 1/s)", float(table_real[bad].max()), 0.0))
     else:
         checks.append(SafetyCheck("stability", True, f"stable wherever the intended loop is ({int(target_stable.sum())} of {n_speeds} speeds)"))
+    coarse = np.linspace(table.speeds[0], table.speeds[-1], n_model_speeds)
+    coarse_target = _max_real(intended(coarse)) < -limits.stability_margin
+    for name, growth in (models or {}).items():
+        real = np.asarray(growth(coarse), dtype=float)
+        bad = coarse_target & ~(real < 0)
+        if bad.any():
+            v = coarse[bad]
+            checks.append(SafetyCheck(f"stability under {name}", False, f"unstable with the table at {v.min():.2f}-{v.max():.2f} m/s "
+                                      f"where the intended loop is stable (largest real part {real[bad].max():.3g} 1/s)",
+                                      float(real[bad].max()), 0.0))
+        else:
+            checks.append(SafetyCheck(f"stability under {name}", True, "stable wherever the intended loop is "
+                                      f"({int(coarse_target.sum())} of {n_model_speeds} speeds)"))
 
     # the torque test is meaningful where the bike is meant to be ridden: where the intended loop is stable
     rows = table.speeds[_max_real(intended(table.speeds)) < -limits.stability_margin]

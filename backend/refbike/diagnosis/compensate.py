@@ -1,0 +1,481 @@
+"""Compensation design: from a design and a diagnosed model, the table the firmware should run.
+
+The diagnosed model (a report's best entry: effects, values, 95 % intervals) says how the real
+bike differs from its nominal model. :func:`design_compensation` turns that into a gain table
+with a compensation block (contract section 5) in four steps:
+
+1. **Inversion** of what a static map undoes exactly: fork encoder and lean-rate gyro scales,
+   the speed sensor's slope and offset, the motor torque factor (the law divides by each), and
+   viscous steer friction (added back exactly: ``c deltadot_c``).
+2. **Coulomb friction** gets ``tau_c tanh(deltadot_c / width)`` with ``tau_c`` =
+   :data:`COULOMB_FRACTION` of the estimate, capped at the lower end of its 95 % interval.
+   Why a fraction: by the describing function, true friction ``tau sign(deltadot)`` acts at
+   steer-rate amplitude A like damping ``4 tau / (pi A)`` and the compensation like at most
+   ``4 tau_c / (pi A)`` (``|tanh| < 1``), so for ``tau_c < tau`` the net friction stays
+   dissipative at *every* amplitude: ``-1/N(A)`` never reaches the region where the loop loses
+   stability and no limit cycle can form. Overcompensating turns the net into negative damping
+   ``4 (tau_c - tau) / (pi A)`` that grows without bound as A falls, which meets the loop's
+   finite damping margin at some amplitude: a limit cycle. 0.9 leaves 10 % for a friction that
+   drifts with temperature and load, and the interval cap keeps ``tau_c < tau`` with 97.5 %
+   confidence when the estimate is poor. The ``width`` is chosen so that the tanh slope at rest,
+   ``tau_c / width`` (pure anti-damping where the true friction might not stick), uses at most
+   half of the anti-damping the compensated loop tolerates (:func:`damping_margin`).
+3. **Parameter errors**: the matching is re-solved against the corrected plant (same changed
+   and dependent parameters and ``solve_at``); if that is impossible the design's reference is
+   matched on the steer row against the corrected plant instead (the lean row is the bike's own:
+   steer torque cannot change it).
+4. **What no map inverts** (delay, tyre slip, the residual friction, a lean row that differs,
+   and the 100 Hz hold and backward-difference fork rate themselves): every table row's gains are
+   re-designed with ``scipy.optimize.least_squares`` against the sampled 100 Hz loop of the
+   diagnosed model so its weave eigenvalue, and its Bode gains to lean rate and fork angle at
+   1-3 Hz, come as close as possible to reference + SIL at that speed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+from refbike.dynamics.closed_loop import frequency_response, reference_loop
+from refbike.dynamics.compensation import Compensation, CompensatedController
+from refbike.dynamics.controllers import ModelMatching
+from refbike.dynamics.gain_table import GainTable, TableController
+from refbike.dynamics.matching import solve_reference
+from refbike.dynamics.modes import eigen_sweep
+
+from .discrete import discrete_bode, discrete_weave, sampled_loop
+from .effects import Effect, Perturbation, make_effect, perturbation
+from .predict import Model
+
+__all__ = ["COULOMB_FRACTION", "DiagnosedModel", "diagnosed_model", "CompensationDesign", "design_compensation",
+           "damping_margin", "loop_growth", "tanh_describing_damping", "predicted_weaves"]
+
+#: share of the estimated Coulomb friction the law cancels (module docstring: the describing-function argument)
+COULOMB_FRACTION = 0.9
+#: narrowest tanh width, rad/s (about the fork-rate noise of a backward difference at 100 Hz)
+MIN_COULOMB_WIDTH = 0.02
+#: steer-rate amplitude at which the friction's describing function is evaluated, rad/s
+DESIGN_AMPLITUDE = 0.5
+#: speeds where reference + SIL decays at least this fast (1/s) are the ones the bike is ridden at:
+#: the Coulomb width keeps its margin there (a reference that barely decays has no margin to give)
+RIDDEN_DECAY = 0.25
+#: decay rate (1/s) a row must keep in the gate's frictionless linearisation where the target is stable
+SAFE_DECAY = 0.1
+#: Bode frequencies the rows are designed for, Hz
+DESIGN_FREQUENCIES = (1.0, 1.5, 2.0, 2.5, 3.0)
+#: scales of the design residuals: 0.5 % of the weave eigenvalue, 0.5 dB
+WEAVE_SCALE = 0.005
+BODE_SCALE_DB = 0.5
+
+
+def coulomb_describing_damping(tau: float, amplitude: float) -> float:
+    """Equivalent viscous damping of ``tau sign(deltadot)`` at steer-rate amplitude A, N m s/rad."""
+    return 0.0 if tau <= 0 else 4.0 * tau / (math.pi * max(amplitude, 1e-3))
+
+
+def tanh_describing_damping(tau: float, width: float, amplitude: float) -> float:
+    """Equivalent viscous damping of ``tau tanh(deltadot / width)`` at steer-rate amplitude A.
+
+    ``N(A) = 1/(pi A^2) int_0^{2 pi} tau tanh(A sin t / width) A sin t dt`` (midpoint rule, 256 points).
+    """
+    if tau <= 0:
+        return 0.0
+    a = max(amplitude, 1e-6)
+    t = (np.arange(256) + 0.5) * 2 * math.pi / 256
+    return float(np.mean(tau * np.tanh(a * np.sin(t) / width) * np.sin(t)) * 2 / a)
+
+
+@dataclass(frozen=True)
+class DiagnosedModel:
+    """A report's best model: its effects, the 95 % intervals and what the motor factor scales.
+
+    Attributes
+    ----------
+    effects : tuple of Effect
+    intervals : tuple of dict
+        Per effect, parameter -> (low, high) in the contract's units.
+    motor_scope : str
+    source : str
+        Where it came from (e.g. the report's label), for the table's ``source``.
+    """
+
+    effects: tuple[Effect, ...] = ()
+    intervals: tuple[Mapping[str, tuple[float, float]], ...] = ()
+    motor_scope: str = "all"
+    source: str = ""
+
+    def model(self, effects: Sequence[Effect] | None = None) -> Model:
+        p = perturbation(self.effects if effects is None else effects)
+        return Model(perturbation=p, coulomb=p.coulomb, motor_scope=self.motor_scope)
+
+    @property
+    def perturbation(self) -> Perturbation:
+        return self.model().perturbation
+
+    def edges(self) -> list[tuple[str, Model]]:
+        """The model with each parameter in turn at each end of its 95 % interval (clipped to its bounds)."""
+        out: list[tuple[str, Model]] = []
+        for i, (effect, ci) in enumerate(zip(self.effects, self.intervals)):
+            for key, (lo, hi) in ci.items():
+                for end, value in (("low", lo), ("high", hi)):
+                    params = dict(effect.parameters)
+                    params[key] = float(value)
+                    try:
+                        moved = _clipped_effect(effect.name, params)
+                    except ValueError:
+                        continue
+                    effects = list(self.effects)
+                    effects[i] = moved
+                    out.append((f"{effect.name}.{key} at the {end} end of its 95 % interval ({value:.4g})", self.model(effects)))
+        return out
+
+
+def _clipped_effect(name: str, params: dict[str, float]) -> Effect:
+    from .effects import EFFECT_TYPES
+    cls = EFFECT_TYPES[name]
+    bounds = getattr(cls, "BOUNDS", {})
+    if name != "parameter_error":
+        params = {k: float(np.clip(v, *bounds[k])) if k in bounds else v for k, v in params.items()}
+    return make_effect(name, params)
+
+
+def diagnosed_model(report: Mapping[str, Any], entry: int = 0) -> DiagnosedModel:
+    """The model of a diagnosis report's ranking entry (default the best).
+
+    Raises
+    ------
+    ValueError
+        When the report has no ranking or an entry names an unknown effect.
+    """
+    ranking = report.get("ranking") if isinstance(report, Mapping) else None
+    if not isinstance(ranking, list) or not ranking:
+        raise ValueError("report: has no ranking, so there is no diagnosed model to compensate")
+    if report.get("verdict") == "no_significant_mismatch":
+        return DiagnosedModel(source="no significant mismatch")
+    best = ranking[entry]
+    effects, intervals, scope = [], [], "all"
+    for k, e in enumerate(best.get("effects", [])):
+        try:
+            effect = make_effect(e["effect"], e["parameters"])
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"report: ranking[{entry}].effects[{k}] lacks {exc}") from None
+        effects.append(effect)
+        ci = {key: (float(v[0]), float(v[1])) for key, v in (e.get("ci95") or {}).items()}
+        intervals.append(ci)
+        if e["effect"] == "motor_torque_gain":
+            scope = str(e.get("scope", "all"))
+    return DiagnosedModel(tuple(effects), tuple(intervals), scope, best.get("label", ""))
+
+
+@dataclass(frozen=True)
+class _Row:
+    """One table row as a controller (the same gains at every speed)."""
+
+    F: NDArray[np.float64]
+    G: NDArray[np.float64]
+
+    def gains(self, speeds: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        n = np.asarray(speeds, dtype=float).reshape(-1).size
+        return np.tile(self.F, (n, 1)), np.tile(self.G, (n, 1))
+
+
+def _true_speed(comp: Compensation, p: Perturbation, v_c: float) -> float:
+    """The true speed at which the law's corrected speed is ``v_c``."""
+    return float((v_c * comp.speed_slope + comp.speed_offset - p.speed_offset) / p.speed_slope)
+
+
+def _friction_residual(model: Model, comp: Compensation, amplitude: float) -> float:
+    """Net equivalent steer damping of the true Coulomb friction minus its compensation, N m s/rad."""
+    p = model.perturbation
+    gain = p.motor_gain / comp.motor_torque_gain * p.fork_scale / comp.fork_encoder_scale
+    seen = amplitude * p.fork_scale / comp.fork_encoder_scale
+    return coulomb_describing_damping(model.coulomb, amplitude) - gain * tanh_describing_damping(comp.coulomb_tau, comp.coulomb_width, seen)
+
+
+def _loop(nominal: Any, controller: Any, comp: Compensation | None, model: Model, v_true: float, amplitude: float,
+          rate_hz: float, extra: float = 0.0, slope: bool = False) -> Any:
+    if comp is None:
+        friction = coulomb_describing_damping(model.coulomb, amplitude)
+        ctl = controller
+    else:
+        friction = _friction_residual(model, comp, amplitude) if not slope else 0.0
+        ctl = CompensatedController(controller, comp, coulomb_slope=slope)
+    return sampled_loop(nominal, ctl, v_true, model.perturbation, extra_viscous=friction + extra,
+                        motor_scope=model.motor_scope, rate_hz=rate_hz, fork_rate="backward_difference")
+
+
+def loop_growth(loop: Any) -> float:
+    """Largest real part of the sampled loop's s-plane eigenvalues, 1/s."""
+    mu = np.abs(np.linalg.eigvals(loop.M))
+    return float(np.log(max(float(np.max(mu)), 1e-300)) / loop.T)
+
+
+def damping_margin(nominal: Any, table: GainTable, comp: Compensation, model: Model, speeds: ArrayLike,
+                   rate_hz: float = 100.0) -> float:
+    """The anti-damping (N m s/rad of negative steer damping) the compensated loop tolerates at
+    every speed given before it loses stability (bisection; 0 if it is unstable already).
+
+    The loop is taken without Coulomb friction or its compensation (``model`` should carry none)."""
+    ctl = TableController(table)
+    speeds = [float(v) for v in np.asarray(speeds, dtype=float).reshape(-1)]
+    comp = replace(comp, coulomb_tau=0.0)  # the linear loop alone: the friction terms are what the margin is for
+
+    def stable(c: float) -> bool:
+        return all(loop_growth(_loop(nominal, ctl, comp, model, _true_speed(comp, model.perturbation, v), 1.0, rate_hz,
+                                     extra=-c, slope=False)) < 0 for v in speeds)
+    if not stable(0.0):
+        return 0.0
+    lo, hi = 0.0, 5.0
+    if stable(hi):
+        return hi
+    for _ in range(20):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+@dataclass(frozen=True)
+class CompensationDesign:
+    """A compensated table and what it is predicted to do.
+
+    Attributes
+    ----------
+    table : GainTable
+        ``speeds`` (corrected speed), ``F_total``, ``G``.
+    compensation : Compensation
+    predicted : dict
+        ``speeds`` and per speed ``[re, im]`` weaves: ``reference_sil``, ``plain`` (diagnosed model,
+        plain table), ``compensated`` (diagnosed model, compensated table); relative errors.
+    uncompensable : list of str
+        What remains and why, one sentence each.
+    notes : list of str
+        How each effect was handled.
+    """
+
+    table: GainTable
+    compensation: Compensation
+    predicted: dict[str, Any] = field(default_factory=dict)
+    uncompensable: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self, source: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The contract's section 5 form plus ``predicted``, ``uncompensable`` and ``notes``."""
+        return {"speeds": self.table.speeds.tolist(), "F_total": self.table.F_total.tolist(), "G": self.table.G.tolist(),
+                "compensation": self.compensation.to_dict(), "source": dict(source or {}),
+                "predicted": self.predicted, "uncompensable": self.uncompensable, "notes": self.notes}
+
+
+def _target(design: ModelMatching, speeds: NDArray[np.float64]) -> tuple[NDArray[np.complex128], list[NDArray[np.float64] | None]]:
+    """Reference + SIL: the weave per speed (NaN where it has none) and the Bode gains (dB, lean rate then fork angle)."""
+    ref = reference_loop(design.reference, design.sil)
+    grid = np.unique(np.concatenate([np.linspace(0.5, max(8.0, float(speeds.max())), 76), speeds]))
+    sweep = eigen_sweep(ref, grid, critical_speeds=False)
+    weave = np.array([sweep.modes["weave"][int(np.argmin(np.abs(grid - v)))] for v in speeds])
+    bode = []
+    for v, w in zip(speeds, weave):
+        if not np.isfinite(w):
+            bode.append(None)
+            continue
+        fr = frequency_response(ref, float(v), DESIGN_FREQUENCIES)
+        bode.append(np.concatenate([fr.gain_db["lean_rate"], fr.gain_db["fork_angle"]]))
+    return weave, bode
+
+
+def _base_controller(design: ModelMatching, model: Model) -> tuple[Any, list[str]]:
+    """Model matching against the corrected plant (re-solved when there are parameter errors)."""
+    p = model.perturbation
+    if not p.plant_changes:
+        return design, []
+    true = p.true_plant(design.plant)
+    ref = design.reference
+    changes = ", ".join(f"{k} = {v:.4g}" for k, v in p.plant_changes.items())
+    try:
+        solved = solve_reference(true, dict(ref.changed), list(ref.dependent), ref.solve_at)
+        return ModelMatching(true, solved, design.sil), [f"parameter errors ({changes}): matching re-solved against the corrected plant"]
+    except ValueError as exc:
+        return ModelMatching(true, ref, design.sil), [f"parameter errors ({changes}): the matching cannot be re-solved ({exc}); "
+                                                      f"the design's reference is matched on the steer row against the corrected plant"]
+
+
+def _inversions(dm: DiagnosedModel, width: float = 0.05) -> tuple[Compensation, list[str]]:
+    p = dm.perturbation
+    notes = []
+    tau = 0.0
+    if p.coulomb > 0:
+        tau = COULOMB_FRACTION * p.coulomb
+        for e, ci in zip(dm.effects, dm.intervals):
+            if e.name == "steer_coulomb_friction" and "tau" in ci:
+                tau = min(tau, max(ci["tau"][0], 0.0))
+        notes.append(f"Coulomb friction {p.coulomb:.3g} N m: {tau:.3g} N m cancelled (at most {COULOMB_FRACTION:.0%} of the "
+                     f"estimate and below its 95 % interval, so the net friction stays dissipative at every amplitude)")
+    motor = p.motor_gain if dm.motor_scope == "all" else 1.0
+    comp = Compensation(fork_encoder_scale=p.fork_scale, lean_rate_gyro_scale=p.gyro_scale, speed_slope=p.speed_slope,
+                        speed_offset=p.speed_offset, motor_torque_gain=motor, steer_viscous_friction=p.viscous,
+                        coulomb_tau=tau, coulomb_width=width)
+    for name, value, what in (("fork encoder scale", p.fork_scale, 1.0), ("lean-rate gyro scale", p.gyro_scale, 1.0),
+                              ("motor torque factor", motor, 1.0)):
+        if value != what:
+            notes.append(f"{name} {value:.4g}: inverted")
+    if (p.speed_slope, p.speed_offset) != (1.0, 0.0):
+        notes.append(f"speed sensor {p.speed_slope:.4g} v {p.speed_offset:+.3g} m/s: inverted")
+    if p.viscous:
+        notes.append(f"viscous friction {p.viscous:.3g} N m s/rad: added back exactly")
+    return comp, notes
+
+
+def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: ArrayLike | None = None,
+                        rate_hz: float = 100.0, amplitude: float = DESIGN_AMPLITUDE, optimise: bool = True) -> CompensationDesign:
+    """Design the compensated table of ``design`` for the bike described by ``dm``.
+
+    Parameters
+    ----------
+    design : ModelMatching
+        The nominal plant, the design's reference and the SIL (what the plain table runs).
+    dm : DiagnosedModel
+    speeds : array_like, optional
+        Table grid (corrected speed), m/s; default 1-8 m/s every 0.25 m/s.
+    rate_hz : float
+        Loop rate, Hz.
+    amplitude : float
+        Steer-rate amplitude for the friction's describing function, rad/s.
+    optimise : bool
+        Re-design the rows against the sampled loop (step 4); False gives steps 1-3 only.
+    """
+    grid = np.asarray(speeds if speeds is not None else np.arange(1.0, 8.0 + 1e-9, 0.25), dtype=float).reshape(-1)
+    if grid.size < 2 or np.any(np.diff(grid) <= 0) or grid[0] <= 0:
+        raise ValueError("speeds: need at least two increasing positive speeds")
+    model = dm.model()
+    p = model.perturbation
+    nominal = design.plant
+    comp, notes = _inversions(dm)
+    base, more = _base_controller(design, model)
+    notes += more
+    F0, G0 = base.gains(grid)
+    if dm.motor_scope != "all" and p.motor_gain != 1.0:  # the factor spares the SIL torque: undo it on the rest only
+        F_sil = design.sil.feedback(grid)
+        F0, G0 = F_sil + (F0 - F_sil) / p.motor_gain, G0 / p.motor_gain
+        notes.append(f"motor torque factor {p.motor_gain:.4g} (SIL torque spared): undone in the matching gains")
+    table = GainTable(grid, F0, G0)
+    target, target_bode = _target(design, grid)
+    has_weave = np.isfinite(target)
+    slowest = np.max(np.linalg.eigvals(reference_loop(design.reference, design.sil)(grid)).real, axis=-1)
+    ridden = has_weave & (slowest < -RIDDEN_DECAY)
+    if comp.coulomb_tau > 0:
+        frictionless = Model(replace(p, coulomb=0.0), 0.0, model.motor_scope)
+        margin = damping_margin(nominal, table, comp, frictionless, grid[ridden] if ridden.any() else grid, rate_hz)
+        gain = p.motor_gain / comp.motor_torque_gain * p.fork_scale / comp.fork_encoder_scale
+        width = max(MIN_COULOMB_WIDTH, 2 * gain * comp.coulomb_tau / max(margin, 1e-3))
+        comp = replace(comp, coulomb_width=float(min(width, 10.0)))
+        notes.append(f"tanh width {comp.coulomb_width:.3g} rad/s: its slope at rest uses half of the loop's "
+                     f"anti-damping margin ({margin:.3g} N m s/rad)")
+    F, G = F0.copy(), G0.copy()
+    if optimise:
+        for i, v in enumerate(grid):
+            if has_weave[i]:
+                F[i], G[i] = _design_row(nominal, comp, model, float(v), F0[i], G0[i], target[i], target_bode[i], rate_hz, amplitude)
+    table = GainTable(grid, F, G)
+    out = CompensationDesign(table, comp, notes=notes)
+    predicted = predicted_weaves(design, dm, out, grid[(grid >= 1.5) & (grid <= 6.0)], rate_hz=rate_hz, amplitude=amplitude)
+    return CompensationDesign(table, comp, predicted, _uncompensable(dm, predicted), notes)
+
+
+def _true_bode(loop: Any, p: Perturbation) -> NDArray[np.float64]:
+    gain, _ = discrete_bode(loop, DESIGN_FREQUENCIES)
+    gain = gain - 20 * np.log10(np.array([[p.gyro_scale], [p.fork_scale]]))
+    return gain.reshape(-1)
+
+
+def _design_row(nominal: Any, comp: Compensation, model: Model, v: float, F0: NDArray[np.float64], G0: NDArray[np.float64],
+                target: complex, bode: NDArray[np.float64] | None, rate_hz: float, amplitude: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gains of one row (corrected speed ``v``) that bring the sampled loop's weave and Bode gains to the target."""
+    p = model.perturbation
+    v_true = _true_speed(comp, p, v)
+    x0 = np.concatenate([F0, G0[1:]])
+    half = 0.5 * np.abs(x0) + 1.0
+
+    def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        row = _Row(x[:4], np.array([G0[0], x[4]]))
+        loop = _loop(nominal, row, comp, model, v_true, amplitude, rate_hz)
+        lam = discrete_weave(loop, target)
+        r = [(lam.real - target.real) / (WEAVE_SCALE * abs(target)), (lam.imag - target.imag) / (WEAVE_SCALE * abs(target))]
+        if target.real < 0:
+            # never trade stability for a closer weave: neither at the design amplitude nor in the
+            # gate's linearisation (no friction, the tanh slope at rest), where a gain that cancels
+            # friction's damping linearly would become the anti-damping that drives a limit cycle;
+            # and on the nominal bike, in case the diagnosis is wrong
+            safe = _loop(nominal, row, comp, model, v_true, amplitude, rate_hz, slope=True)
+            plain = _loop(nominal, row, comp, Model(), v, amplitude, rate_hz, slope=True)
+            worst = max(loop_growth(loop), loop_growth(safe) + SAFE_DECAY, loop_growth(plain) + SAFE_DECAY)
+            r.append(100.0 * (1 + worst) if worst > 0 else 0.0)
+        else:
+            r.append(0.0)
+        res = np.array(r)
+        if bode is not None:
+            res = np.concatenate([res, (_true_bode(loop, p) - bode) / BODE_SCALE_DB])
+        return np.concatenate([res, 0.1 * (x - x0) / half])
+
+    try:
+        sol = least_squares(fun, x0, bounds=(x0 - half, x0 + half), x_scale=half / 10, max_nfev=200, xtol=1e-8, ftol=1e-8)
+    except (ValueError, np.linalg.LinAlgError):
+        return F0, G0
+    if np.sum(fun(sol.x) ** 2) >= np.sum(fun(x0) ** 2):
+        return F0, G0
+    return sol.x[:4], np.array([G0[0], sol.x[4]])
+
+
+def predicted_weaves(design: ModelMatching, dm: DiagnosedModel, comp_design: CompensationDesign, speeds: ArrayLike, *,
+                     rate_hz: float = 100.0, amplitude: float = DESIGN_AMPLITUDE) -> dict[str, Any]:
+    """Per true speed: reference + SIL, and the diagnosed model (sampled) with the plain and the compensated table.
+
+    Returns
+    -------
+    dict
+        ``speeds`` (m/s), ``reference_sil``, ``plain``, ``compensated`` (``[re, im]`` 1/s or None),
+        ``error_plain``, ``error_compensated`` (``|lambda - lambda_ref| / |lambda_ref|``).
+    """
+    v = np.asarray(speeds, dtype=float).reshape(-1)
+    model = dm.model()
+    target, _ = _target(design, v) if v.size else (np.zeros(0, complex), [])
+    ctl = TableController(comp_design.table)
+    out: dict[str, Any] = {"speeds": v.tolist(), "reference_sil": [], "plain": [], "compensated": [],
+                           "error_plain": [], "error_compensated": []}
+    for vi, t in zip(v, target):
+        if not np.isfinite(t):
+            for k in ("reference_sil", "plain", "compensated", "error_plain", "error_compensated"):
+                out[k].append(None)
+            continue
+        plain = discrete_weave(_loop(design.plant, design, None, model, float(vi), amplitude, rate_hz), t)
+        comp_loop = _loop(design.plant, ctl, comp_design.compensation, model, float(vi), amplitude, rate_hz)
+        comp = discrete_weave(comp_loop, t)
+        out["reference_sil"].append([float(t.real), float(t.imag)])
+        out["plain"].append([plain.real, plain.imag])
+        out["compensated"].append([comp.real, comp.imag])
+        out["error_plain"].append(float(abs(plain - t) / abs(t)))
+        out["error_compensated"].append(float(abs(comp - t) / abs(t)))
+    return out
+
+
+def _uncompensable(dm: DiagnosedModel, predicted: Mapping[str, Any]) -> list[str]:
+    p = dm.perturbation
+    errs = [e for e in predicted.get("error_compensated", []) if e is not None]
+    worst = f"{100 * max(errs):.1f} %" if errs else "unknown"
+    out = []
+    if p.delay > 0:
+        out.append(f"control delay {1000 * p.delay:.3g} ms: no gain can act before the command is computed; the rows were "
+                   f"re-designed against the delayed sampled loop (largest remaining weave error {worst})")
+    if p.tyre is not None:
+        out.append(f"tyre slip (relaxation length {p.tyre[0]:.3g} m): it adds states the firmware does not measure, so it "
+                   f"cannot be cancelled, only designed for (largest remaining weave error {worst})")
+    if p.coulomb > 0:
+        out.append(f"Coulomb friction: only part of it is cancelled (limit-cycle margin); the rest acts like damping "
+                   f"that grows as the steer motion gets smaller, so the weave depends on the push's size")
+    if p.plant_changes:
+        out.append(f"parameter errors ({', '.join(p.plant_changes)}): the lean row of the bike cannot be changed by steer "
+                   f"torque; where it differs from the reference's, the weave is matched as closely as the gains allow "
+                   f"(largest remaining weave error {worst})")
+    return out
