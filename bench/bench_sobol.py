@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from refbike.dynamics.controllers import SilController
+from refbike.dynamics.controllers import THESIS_SIL
 from refbike.dynamics.parameters import load_parameter_set
 from refbike.sensitivity.job import DEFAULT_OPTIONS, sobol_study
 from refbike.sensitivity.metrics import evaluate, problem_from_values
@@ -112,7 +112,7 @@ def main() -> None:
     n_base = int(sys.argv[1]) if len(sys.argv) > 1 else 1024
     plant = load_parameter_set(os.environ.get("REFBIKE_BENCH_PLANT", PLANT))
     salib = salib_problem(plant)
-    problem = problem_from_values(plant, {"c": 0.0763}, DEPENDENT, "each_speed", SilController(), salib["names"])
+    problem = problem_from_values(plant, {"c": 0.0763}, DEPENDENT, "each_speed", THESIS_SIL, salib["names"])
     fn = functools.partial(evaluate, problem)
     X = sobol_samples(salib, n_base, seed=0)  # imports scipy.stats.qmc before any clock runs
     print(f"Sobol study: {X.shape[0]} plants x {problem.speeds.size} speeds + {problem.frequencies_hz.size} frequencies, "

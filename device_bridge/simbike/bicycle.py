@@ -20,6 +20,7 @@ from scipy.linalg import expm
 
 from device_bridge.messages import ControllerMode
 from device_bridge.table import GainTable
+from refbike.dynamics.controllers import THESIS_SIL
 
 __all__ = ["SilGains", "SimulatedBicycle", "default_plant_path"]
 
@@ -35,9 +36,9 @@ def default_plant_path() -> Path:
 class SilGains:
     """Steer-into-lean controller: v_avg m/s, k_low N m s/rad per m/s, k_high N m/rad per m/s."""
 
-    v_avg: float = 6.5
-    k_low: float = 2.0
-    k_high: float = 0.7
+    v_avg: float = THESIS_SIL.v_avg
+    k_low: float = THESIS_SIL.k_low
+    k_high: float = THESIS_SIL.k_high
 
     def torque(self, speed: float, state: NDArray[np.float64]) -> float:
         """SIL steer torque, N m, at ``speed`` (m/s) for state x = [phi, delta, phidot, deltadot]."""

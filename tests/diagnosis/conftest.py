@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from refbike.dynamics.controllers import ModelMatching, SilController, SilOnly
+from refbike.dynamics.controllers import THESIS_SIL, ModelMatching, SilController, SilOnly
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.parameters import ParameterSet
 
 
 @pytest.fixture(scope="session")
 def sil() -> SilController:
-    return SilController(6.5, 2.0, 0.7)
+    return THESIS_SIL
 
 
 @pytest.fixture(scope="session")

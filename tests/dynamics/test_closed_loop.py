@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from refbike.dynamics.closed_loop import frequency_response, off_loop, on_loop, reference_loop
-from refbike.dynamics.controllers import ModelMatching, SilController, matching_gains
+from refbike.dynamics.controllers import THESIS_SIL, ModelMatching, SilController, matching_gains
 from refbike.dynamics.gain_table import build_gain_table, weave_interpolation_error
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.modes import eigen_bands, eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
 
 DEP = ["IRyy", "IBxx", "IBxz", "IFyy", "zB"]
-SIL = SilController(6.5, 2.0, 0.7)
+SIL = THESIS_SIL
 GRID = np.linspace(0.5, 9.0, 35)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from refbike.dynamics.compensation import IDENTITY, Compensation, CompensationError, CompensatedController, firmware_command
-from refbike.dynamics.gain_table import GainTable, TableController
+from refbike.dynamics.gain_table import GainSchedule, TableController
 
 SPEEDS = np.array([1.0, 2.0, 4.0])
 F = np.array([[-0.35, 0.09, -0.28, 0.02], [-0.35, 0.44, -0.56, 0.03], [-0.3, 1.9, 4.0, 0.06]])
@@ -18,7 +18,7 @@ BLOCK = {"fork_encoder_scale": 0.82, "lean_rate_gyro_scale": 1.1, "speed_sensor"
 
 
 def test_identity_law_is_the_plain_table() -> None:
-    table = GainTable(SPEEDS, F, G)
+    table = GainSchedule(SPEEDS, F, G)
     x = np.array([0.01, -0.02, 0.3, -0.4])
     for v in (0.5, 1.5, 3.3, 9.0):
         Fv, Gv = table.interpolate([v])
@@ -60,7 +60,7 @@ def test_bad_blocks_are_refused_by_name(block, needle) -> None:
 
 def test_linearised_controller_is_the_law_at_small_rates() -> None:
     c = Compensation.from_dict(BLOCK)
-    ctl = CompensatedController(TableController(GainTable(SPEEDS, F, G)), c)
+    ctl = CompensatedController(TableController(GainSchedule(SPEEDS, F, G)), c)
     x_m = np.array([1e-4, -2e-4, 3e-4, 1e-5])  # deltadot_c << width: tanh is linear
     for v_m in (1.7, 3.0):
         Fm, Gm = ctl.gains([v_m])

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from refbike.dynamics.closed_loop import reference_loop
-from refbike.dynamics.controllers import ModelMatching, SilController
-from refbike.dynamics.gain_table import GainTable, build_gain_table
+from refbike.dynamics.controllers import THESIS_SIL, ModelMatching
+from refbike.dynamics.gain_table import GainSchedule, build_gain_table
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.safety import SafetyLimits, check_gain_table
 
-SIL = SilController()
+SIL = THESIS_SIL
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def test_destabilising_table_is_refused(thesis_plant, design):
     ref, table = design
     F = table.F_total.copy()
     F[:, 2] -= 30.0  # steer out of the lean: positive feedback on lean rate
-    bad = GainTable(table.speeds, F, table.G)
+    bad = GainSchedule(table.speeds, F, table.G)
     report = check_gain_table(thesis_plant, bad, reference_loop(ref, SIL))
     assert not report.passed
     assert any(f.startswith("stability") for f in report.failures())
@@ -48,5 +48,5 @@ def test_non_finite_table_is_refused(thesis_plant, design):
     ref, table = design
     F = table.F_total.copy()
     F[0, 0] = np.nan
-    report = check_gain_table(thesis_plant, GainTable(table.speeds, F, table.G), reference_loop(ref, SIL))
+    report = check_gain_table(thesis_plant, GainSchedule(table.speeds, F, table.G), reference_loop(ref, SIL))
     assert not report.passed and "non-finite" in report.failures()[0]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from refbike.dynamics.closed_loop import ClosedLoop, frequency_response, reference_loop
-from refbike.dynamics.controllers import ModelMatching, SilController
+from refbike.dynamics.controllers import THESIS_SIL, ModelMatching
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.parameters import ParameterSet
 from refbike.sensitivity.metrics import build_problem, evaluate, paired_eigenvalue_error
@@ -18,7 +18,7 @@ DEPENDENT = ["IRyy", "IBxx", "IBxz", "IFyy", "zB"]
 def design(thesis_plant: ParameterSet):
     reference = solve_reference(thesis_plant, {"c": 0.0763}, DEPENDENT, "each_speed")
     names = tuple(thesis_plant.uncertainty)
-    return thesis_plant, reference, SilController(), build_problem(thesis_plant, reference, SilController(), names)
+    return thesis_plant, reference, THESIS_SIL, build_problem(thesis_plant, reference, THESIS_SIL, names)
 
 
 def test_nominal_plant_matches_exactly(design) -> None:

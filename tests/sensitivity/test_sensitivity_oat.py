@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refbike.dynamics.controllers import SilController
+from refbike.dynamics.controllers import THESIS_SIL
 from refbike.dynamics.parameters import ParameterSet
 from refbike.sensitivity.metrics import evaluate, problem_from_values
 from refbike.sensitivity.oat import oat_design, oat_result, ranking
@@ -19,7 +19,7 @@ GEOMETRY = {"w", "c", "lam", "rR", "rF", "xB", "zB", "xH", "zH"}
 @pytest.fixture(scope="module")
 def study(thesis_plant: ParameterSet):
     design = oat_design(thesis_plant, points=21)
-    problem = problem_from_values(thesis_plant, {"c": 0.0763}, DEPENDENT, "each_speed", SilController(), design.names)
+    problem = problem_from_values(thesis_plant, {"c": 0.0763}, DEPENDENT, "each_speed", THESIS_SIL, design.names)
     return problem, design, oat_result(design, evaluate(problem, design.X))
 
 

@@ -44,7 +44,7 @@ from scipy.optimize import least_squares
 from refbike.dynamics.closed_loop import frequency_response, reference_loop
 from refbike.dynamics.compensation import Compensation, CompensatedController
 from refbike.dynamics.controllers import ModelMatching
-from refbike.dynamics.gain_table import GainTable, TableController
+from refbike.dynamics.gain_table import GainSchedule, TableController
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.modes import eigen_sweep
 
@@ -215,7 +215,7 @@ def loop_growth(loop: Any) -> float:
     return float(np.log(max(float(np.max(mu)), 1e-300)) / loop.T)
 
 
-def damping_margin(nominal: Any, table: GainTable, comp: Compensation, model: Model, speeds: ArrayLike,
+def damping_margin(nominal: Any, table: GainSchedule, comp: Compensation, model: Model, speeds: ArrayLike,
                    rate_hz: float = 100.0) -> float:
     """The anti-damping (N m s/rad of negative steer damping) the compensated loop tolerates at
     every speed given before it loses stability (bisection; 0 if it is unstable already).
@@ -245,7 +245,7 @@ class CompensationDesign:
 
     Attributes
     ----------
-    table : GainTable
+    table : GainSchedule
         ``speeds`` (corrected speed), ``F_total``, ``G``.
     compensation : Compensation
     predicted : dict
@@ -257,7 +257,7 @@ class CompensationDesign:
         How each effect was handled.
     """
 
-    table: GainTable
+    table: GainSchedule
     compensation: Compensation
     predicted: dict[str, Any] = field(default_factory=dict)
     uncompensable: list[str] = field(default_factory=list)
@@ -360,7 +360,7 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
         F_sil = design.sil.feedback(grid)
         F0, G0 = F_sil + (F0 - F_sil) / p.motor_gain, G0 / p.motor_gain
         notes.append(f"motor torque factor {p.motor_gain:.4g} (SIL torque spared): undone in the matching gains")
-    table = GainTable(grid, F0, G0)
+    table = GainSchedule(grid, F0, G0)
     target, target_bode = _target(design, grid)
     has_weave = np.isfinite(target)
     slowest = np.max(np.linalg.eigvals(reference_loop(design.reference, design.sil)(grid)).real, axis=-1)
@@ -378,7 +378,7 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
         for i, v in enumerate(grid):
             if has_weave[i]:
                 F[i], G[i] = _design_row(nominal, comp, model, float(v), F0[i], G0[i], target[i], target_bode[i], rate_hz, amplitude)
-    table = GainTable(grid, F, G)
+    table = GainSchedule(grid, F, G)
     out = CompensationDesign(table, comp, notes=notes)
     predicted = predicted_weaves(design, dm, out, grid[(grid >= 1.5) & (grid <= 6.0)], rate_hz=rate_hz, amplitude=amplitude)
     return CompensationDesign(table, comp, predicted, _uncompensable(dm, predicted), notes)

@@ -29,6 +29,7 @@ from refbike.dynamics.whipple import benchmark_matrices
 __all__ = [
     "Controller",
     "SilController",
+    "THESIS_SIL",
     "SilOnly",
     "ModelMatching",
     "matching_gains",
@@ -59,9 +60,9 @@ class SilController:
         Lean-angle gain above v_avg, N m/rad per m/s.
     """
 
-    v_avg: float = 6.5
-    k_low: float = 2.0
-    k_high: float = 0.7
+    v_avg: float
+    k_low: float
+    k_high: float
 
     def __post_init__(self) -> None:
         for name in ("v_avg", "k_low", "k_high"):
@@ -77,6 +78,11 @@ class SilController:
         F[low, 2] = self.k_low * (self.v_avg - v[low])
         F[~low, 0] = self.k_high * (v[~low] - self.v_avg)
         return F
+
+
+#: the SIL controller the thesis bike's firmware runs (domain brief section 3): every default
+#: SIL of the service, the bridge's simulated bike and the benches is this one
+THESIS_SIL = SilController(v_avg=6.5, k_low=2.0, k_high=0.7)
 
 
 @dataclass(frozen=True)

@@ -20,11 +20,11 @@ from refbike.dynamics.controllers import Controller
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
 
-__all__ = ["GainTable", "TableController", "build_gain_table", "weave_interpolation_error"]
+__all__ = ["GainSchedule", "TableController", "build_gain_table", "weave_interpolation_error"]
 
 
 @dataclass(frozen=True)
-class GainTable:
+class GainSchedule:
     """A speed-scheduled gain table.
 
     Attributes
@@ -75,13 +75,13 @@ class GainTable:
 class TableController:
     """A :class:`~refbike.dynamics.controllers.Controller` that interpolates a table."""
 
-    table: GainTable
+    table: GainSchedule
 
     def gains(self, speeds: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         return self.table.interpolate(speeds)
 
 
-def weave_interpolation_error(plant: ParameterSet, controller: Controller, table: GainTable, speeds: ArrayLike) -> NDArray[np.float64]:
+def weave_interpolation_error(plant: ParameterSet, controller: Controller, table: GainSchedule, speeds: ArrayLike) -> NDArray[np.float64]:
     """Relative error |lambda_table - lambda_exact| / |lambda_exact| of the closed-loop weave."""
     v = np.asarray(speeds, dtype=float)
     exact = eigen_sweep(ClosedLoop(plant, controller), v, critical_speeds=False).modes["weave"]
@@ -99,7 +99,7 @@ def build_gain_table(
     tolerance: float = 0.01,
     initial_step: float = 1.75,
     max_rows: int = 400,
-) -> GainTable:
+) -> GainSchedule:
     """Tabulate a controller on a grid fine enough for linear interpolation.
 
     Parameters
@@ -119,7 +119,7 @@ def build_gain_table(
 
     Returns
     -------
-    GainTable
+    GainSchedule
         With ``weave_error_bound`` measured on a 2001-point check grid.
     """
     if not 0 < v_min < v_max:
@@ -131,7 +131,7 @@ def build_gain_table(
     target = 0.5 * tolerance  # leave headroom for speeds between check points
     for _ in range(20):
         F, G = controller.gains(grid)
-        table = GainTable(grid, F, G)
+        table = GainSchedule(grid, F, G)
         # check each interval at its quarter points and midpoint
         probes = (grid[:-1, None] + np.diff(grid)[:, None] * np.array([0.25, 0.5, 0.75])).ravel()
         err = weave_interpolation_error(plant, controller, table, probes).reshape(-1, 3).max(axis=1)
@@ -143,4 +143,4 @@ def build_gain_table(
             raise ValueError(f"gain table would need more than {max_rows} rows for {tolerance:.1%} accuracy")
     check = np.linspace(v_min, v_max, 2001)
     bound = float(np.max(weave_interpolation_error(plant, controller, table, check)))
-    return GainTable(grid, F, G, weave_error_bound=bound, check_range=(v_min, v_max))
+    return GainSchedule(grid, F, G, weave_error_bound=bound, check_range=(v_min, v_max))

@@ -29,7 +29,7 @@ from scipy.linalg import expm
 
 from refbike.dynamics.closed_loop import ClosedLoop
 from refbike.dynamics.compensation import Compensation, CompensatedController
-from refbike.dynamics.gain_table import GainTable, TableController
+from refbike.dynamics.gain_table import GainSchedule, TableController
 from refbike.dynamics.parameters import ParameterSet
 from refbike.dynamics.roots import eigvals
 
@@ -99,7 +99,7 @@ def _max_real(A: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.max(eigvals(A).real, axis=-1)
 
 
-def _peak_torque(loop: ClosedLoop, table: GainTable, v: float, limits: SafetyLimits, dt: float = 0.01) -> float:
+def _peak_torque(loop: ClosedLoop, table: GainSchedule, v: float, limits: SafetyLimits, dt: float = 0.01) -> float:
     A, B = loop.matrices(np.array([v]))
     A, B = A[0], B[0]
     F, G = loop.controller.gains(np.array([v]))
@@ -121,7 +121,7 @@ def _peak_torque(loop: ClosedLoop, table: GainTable, v: float, limits: SafetyLim
     return float(peak)
 
 
-def check_gain_table(plant: ParameterSet, table: GainTable, intended: Any, limits: SafetyLimits = SafetyLimits(),
+def check_gain_table(plant: ParameterSet, table: GainSchedule, intended: Any, limits: SafetyLimits = SafetyLimits(),
                      n_speeds: int = 200, *, compensation: Compensation | None = None,
                      models: Mapping[str, ModelGrowth] | None = None, n_model_speeds: int = 40) -> SafetyReport:
     """Run the gate.
@@ -130,7 +130,7 @@ def check_gain_table(plant: ParameterSet, table: GainTable, intended: Any, limit
     ----------
     plant : ParameterSet
         The bicycle the table will run on.
-    table : GainTable
+    table : GainSchedule
     intended : callable
         The behaviour the table should produce, as a state-matrix function of speed (e.g.
         :func:`refbike.dynamics.closed_loop.reference_loop` or ``off_loop``).

@@ -8,6 +8,7 @@ local cluster of processes) and returns a JSON-able dict for the pages.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import time
@@ -16,7 +17,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from refbike.dynamics.controllers import SilController
+from refbike.dynamics.controllers import THESIS_SIL, SilController
 from refbike.dynamics.errors import ParameterError
 from refbike.dynamics.parameters import parameter_set_from_dict
 from refbike.sensitivity.metrics import (
@@ -40,7 +41,7 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "changed": {"c": 0.0763},
     "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"],
     "solve_at": "each_speed",
-    "sil": {"v_avg": 6.5, "k_low": 2.0, "k_high": 0.7},
+    "sil": dataclasses.asdict(THESIS_SIL),
     "speeds": DEFAULT_SPEEDS.tolist(),
     "bode_speed": DEFAULT_BODE_SPEED,
     "frequencies_hz": DEFAULT_FREQUENCIES_HZ.tolist(),

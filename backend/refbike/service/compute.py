@@ -17,16 +17,16 @@ from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet, parameter_set_from_dict
 from refbike.dynamics.closed_loop import reference_loop
-from refbike.dynamics.controllers import ModelMatching, SilController
-from refbike.dynamics.gain_table import GainTable as TableNumbers, build_gain_table
+from refbike.dynamics.controllers import THESIS_SIL, ModelMatching, SilController
+from refbike.dynamics.gain_table import GainSchedule, build_gain_table
 from refbike.dynamics.safety import SafetyReport, check_gain_table
 from refbike.dynamics.whipple import state_space
 
 __all__ = ["parse_document", "parse_speeds", "solve_design", "design_reference_system", "eigen_doc", "gain_table_hash", "csv_text",
            "c_header", "LAB_SIL", "design_matching", "gain_table_for_design", "push_gate"]
 
-#: the SIL controller the lab's firmware runs (v_avg 6.5 m/s, k_low 2, k_high 0.7)
-LAB_SIL = SilController(6.5, 2.0, 0.7)
+#: the SIL controller the lab's firmware runs
+LAB_SIL = THESIS_SIL
 
 MAX_SPEEDS = 2000
 
@@ -177,7 +177,7 @@ def design_matching(plant: ParameterSet, rev_fields: dict[str, Any], sil: SilCon
 
 
 def gain_table_for_design(plant: ParameterSet, rev_fields: dict[str, Any], v_min: float, v_max: float, tolerance: float,
-                          sil: SilController = LAB_SIL) -> TableNumbers:
+                          sil: SilController = LAB_SIL) -> GainSchedule:
     """A firmware table of a design, its grid refined until the weave is within ``tolerance``."""
     return build_gain_table(plant, design_matching(plant, rev_fields, sil), v_min, v_max, tolerance)
 
@@ -186,5 +186,5 @@ def push_gate(plant: ParameterSet, rev_fields: dict[str, Any], speeds: list[floa
               G: list[list[float]], sil: SilController = LAB_SIL) -> SafetyReport:
     """The safety gate for a stored table against the behaviour its design intends (reference + SIL)."""
     controller = design_matching(plant, rev_fields, sil)
-    table = TableNumbers(np.asarray(speeds, dtype=float), np.asarray(F_total, dtype=float), np.asarray(G, dtype=float))
+    table = GainSchedule(np.asarray(speeds, dtype=float), np.asarray(F_total, dtype=float), np.asarray(G, dtype=float))
     return check_gain_table(plant, table, reference_loop(controller.reference, sil))

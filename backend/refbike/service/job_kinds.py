@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from refbike.dynamics.controllers import THESIS_SIL
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import REQUIRED_NAMES, parameter_set_from_dict
 from refbike.service.jobs import JobCancelled, JobContext, JobFailed, job_kind
@@ -25,7 +26,7 @@ from refbike.store.models import Bicycle, BicycleRevision, DesignRevision, Devic
 __all__ = ["plain", "sensitivity", "match_sensitivity", "push", "analysis", "diagnosis", "DEFAULT_SIL"]
 
 #: the thesis's steer-into-lean controller (domain brief section 3)
-DEFAULT_SIL = {"v_avg": 6.5, "k_low": 2.0, "k_high": 0.7}
+DEFAULT_SIL = dataclasses.asdict(THESIS_SIL)
 
 
 def plain(value: Any) -> Any:

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from fastapi import Path
 from pydantic import BaseModel, ConfigDict, Field
 
+from refbike.dynamics.controllers import THESIS_SIL
 from refbike.store.models import ROLES
 
 Role = Literal["admin", "designer", "reviewer", "viewer"]
@@ -318,16 +319,16 @@ class AnalysisOut(BaseModel):
 
 
 class SilIn(Strict):
-    v_avg: float = Field(default=6.5, gt=0, le=30, description="m/s")
-    k_low: float = Field(default=2.0, ge=0, le=1000)
-    k_high: float = Field(default=0.7, ge=0, le=1000)
+    v_avg: float = Field(default=THESIS_SIL.v_avg, gt=0, le=30, description="m/s")
+    k_low: float = Field(default=THESIS_SIL.k_low, ge=0, le=1000)
+    k_high: float = Field(default=THESIS_SIL.k_high, ge=0, le=1000)
 
 
 class DiagnosisIn(Strict):
     trial_ids: list[Id] = Field(min_length=1, max_length=1000)
     design_id: Id = Field(description="the design (plant revision and matching) the trials were run with")
     design_version: int | None = Field(default=None, ge=1, le=MAX_ID)
-    sil: SilIn | None = Field(default=None, description="the steer-into-lean controller; default the thesis's 6.5 / 2 / 0.7")
+    sil: SilIn | None = Field(default=None, description="the steer-into-lean controller; default the thesis's (THESIS_SIL)")
 
 
 class DiagnosisOut(BaseModel):

@@ -16,7 +16,7 @@ from fastapi import APIRouter, Query
 from pydantic import Field
 
 from refbike.dynamics.closed_loop import frequency_response, off_loop, on_loop, reference_loop
-from refbike.dynamics.controllers import ModelMatching, SilController
+from refbike.dynamics.controllers import THESIS_SIL, ModelMatching, SilController
 from refbike.dynamics.errors import MatchingInfeasible, ParameterError
 from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.matching import RESIDUAL_SPEEDS, SPEED_CONDITIONS, SolvedReference, solve_reference, suggest_dependent_sets
@@ -148,8 +148,8 @@ def _freqs(text: str) -> np.ndarray:
 def design_theory(design_id: IdPath, _: Reader, db: SessionDep,
                   speeds: str = Query("1:6:51", max_length=2000), bode_speed: float = Query(4.0, gt=0, le=30),
                   frequencies: str = Query("0.5:4:141", max_length=2000), version: int | None = Query(None, ge=1, le=MAX_ID),
-                  v_avg: float = Query(6.5, gt=0, le=30), k_low: float = Query(2.0, ge=0, le=1000),
-                  k_high: float = Query(0.7, ge=0, le=1000)) -> dict:
+                  v_avg: float = Query(THESIS_SIL.v_avg, gt=0, le=30), k_low: float = Query(THESIS_SIL.k_low, ge=0, le=1000),
+                  k_high: float = Query(THESIS_SIL.k_high, ge=0, le=1000)) -> dict:
     rev, plant, solved = _design(db, design_id, version)
     sil = _sil(v_avg, k_low, k_high)
     grid, f = parse_speeds(speeds), _freqs(frequencies)
@@ -167,8 +167,8 @@ def design_theory(design_id: IdPath, _: Reader, db: SessionDep,
 @router.get("/designs/{design_id}/gains", summary="Model-matching + SIL gains tabulated for the bike (to review, then store as a gain table)")
 def design_gains(design_id: IdPath, _: Reader, db: SessionDep, v_min: float = Query(1.0, gt=0, le=30), v_max: float = Query(8.0, gt=0, le=30),
                  tolerance: float = Query(0.01, gt=0, le=0.5), version: int | None = Query(None, ge=1, le=MAX_ID),
-                 v_avg: float = Query(6.5, gt=0, le=30), k_low: float = Query(2.0, ge=0, le=1000),
-                 k_high: float = Query(0.7, ge=0, le=1000)) -> dict:
+                 v_avg: float = Query(THESIS_SIL.v_avg, gt=0, le=30), k_low: float = Query(THESIS_SIL.k_low, ge=0, le=1000),
+                 k_high: float = Query(THESIS_SIL.k_high, ge=0, le=1000)) -> dict:
     from refbike.dynamics.gain_table import build_gain_table
 
     if v_max <= v_min:
