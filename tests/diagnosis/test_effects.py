@@ -7,9 +7,10 @@ import pytest
 
 from refbike.dynamics.closed_loop import ClosedLoop, frequency_response
 from refbike.diagnosis.effects import (
-    EFFECT_TYPES, EffectLoop, ForkEncoderScale, MotorTorqueGain, ParameterError, SpeedSensorCalibration,
-    SteerViscousFriction, TireLateralSlip, make_effect, perturbation,
+    EFFECT_TYPES, ForkEncoderScale, MotorTorqueGain, ParameterErrorEffect, SpeedSensorCalibration,
+    SteerViscousFriction, TireLateralSlip, make_effect,
 )
+from refbike.diagnosis.perturbation import EffectLoop, Perturbation, perturbation
 
 VOCABULARY = {
     "steer_viscous_friction": {"c": 0.2}, "steer_coulomb_friction": {"tau": 0.15}, "motor_torque_gain": {"k": 0.9},
@@ -52,7 +53,7 @@ def test_out_of_bounds_and_unknown_refused() -> None:
 
 
 def test_parameter_error_prior_relative_to_nominal(thesis_plant) -> None:
-    e = ParameterError(parameter="IBxx", value=2.0)
+    e = ParameterErrorEffect(parameter="IBxx", value=2.0)
     lo, hi = e.prior_for(thesis_plant)["IBxx"]
     assert lo == pytest.approx(0.5 * thesis_plant["IBxx"]) and hi == pytest.approx(2 * thesis_plant["IBxx"])
 
@@ -76,7 +77,7 @@ def test_parameter_error_changes_plant_not_gains(thesis_plant, matching) -> None
     """True plant IBxx 2.0, gains designed from nominal: equals ClosedLoop(true plant, nominal design)."""
     true = thesis_plant.with_values({"IBxx": 2.0})
     A0, B0 = ClosedLoop(true, matching).matrices(SPEEDS)
-    A1, B1 = EffectLoop(thesis_plant, matching, perturbation([ParameterError("IBxx", 2.0)])).matrices(SPEEDS)
+    A1, B1 = EffectLoop(thesis_plant, matching, perturbation([ParameterErrorEffect("IBxx", 2.0)])).matrices(SPEEDS)
     np.testing.assert_allclose(A1, A0, atol=1e-12)
     np.testing.assert_allclose(B1, B0, atol=1e-12)
     assert not np.allclose(A1, ClosedLoop(thesis_plant, matching).matrices(SPEEDS)[0])
@@ -92,7 +93,8 @@ def _weave(loop, v: float) -> complex:
 def test_viscous_friction_damps_weave(thesis_plant, sil_only, v: float) -> None:
     base = _weave(EffectLoop(thesis_plant, sil_only), v)
     damped = _weave(EffectLoop(thesis_plant, sil_only, perturbation([SteerViscousFriction(0.3)])), v)
-    negative = _weave(EffectLoop(thesis_plant, sil_only, perturbation([SteerViscousFriction(-0.1)])), v)
+    # negative damping lies outside the effect's bounds, but the loop takes any viscous term
+    negative = _weave(EffectLoop(thesis_plant, sil_only, Perturbation(viscous=-0.1)), v)
     assert damped.real < base.real < negative.real
     assert damped.imag < base.imag  # friction also lowers the weave frequency
 
@@ -124,3 +126,25 @@ def test_generator_refuses_effects_that_make_a_trial_unstable(thesis_plant, tmp_
     with pytest.raises(ValueError, match=r"sil loop diverges at 1.5 m/s"):
         generate_experiment(tmp_path, thesis_plant, [TireLateralSlip(relaxation_length=0.3, cornering_stiffness=10.0)])
     assert not list(tmp_path.rglob("*.log"))
+
+
+def test_every_effect_states_itself_with_its_numbers(thesis_plant) -> None:
+    for name, params in VOCABULARY.items():
+        text = make_effect(name, params).sentence(thesis_plant)
+        assert isinstance(text, str) and text, name
+        first = next(iter(params.values()))
+        assert f"{first:.3g}" in text or f"{1000 * first:.3g}" in text or f"{first:.4g}" in text, (name, text)
+    assert "instead of 9.2" in make_effect("parameter_error", {"IBxx": 2.0}).sentence({"IBxx": 9.2})
+    assert "beyond the SIL part" in make_effect("motor_torque_gain", {"k": 0.9}, scope="except_sil").sentence({})
+    with pytest.raises(ValueError, match="scope"):
+        make_effect("fork_encoder_scale", {"s": 0.9}, scope="except_sil")
+
+
+@pytest.mark.parametrize("name", [n for n in VOCABULARY if n != "parameter_error"])
+def test_start_and_blind_range_inside_bounds(name: str) -> None:
+    cls = EFFECT_TYPES[name]
+    assert set(cls.START) == set(cls.BOUNDS) == set(cls.BLIND)
+    for key, (lo, hi) in cls.BOUNDS.items():
+        assert lo <= cls.START[key] <= hi
+        blo, bhi = cls.BLIND[key]
+        assert lo <= blo < bhi <= hi

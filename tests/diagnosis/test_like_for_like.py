@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refbike.diagnosis.effects import SteerViscousFriction, TireLateralSlip, perturbation
+from refbike.diagnosis.effects import SteerViscousFriction, TireLateralSlip
+from refbike.diagnosis.perturbation import perturbation
 from refbike.diagnosis.observations import collect_observations, wrap_deg
 from refbike.diagnosis.predict import Model, estimator_bias, predict
 from refbike.diagnosis.report import setting_from_experiment

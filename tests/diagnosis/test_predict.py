@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from refbike.diagnosis.discrete import free_response, observed_start, sampled_loop
-from refbike.diagnosis.effects import TireLateralSlip, perturbation
+from refbike.diagnosis.effects import TireLateralSlip
+from refbike.diagnosis.perturbation import perturbation
 from refbike.diagnosis.predict import CachedController
 
 

@@ -41,7 +41,7 @@ def test_comparison_groups_conditions_and_keeps_both_models() -> None:
 
 
 def test_frequency_bands_are_contiguous_and_cover_every_bode_window() -> None:
-    from refbike.diagnosis.report import _frequency_bands
+    from refbike.diagnosis.held_out import frequency_bands as _frequency_bands
     freqs = [2.5, 1.0, 3.0, 1.5, 2.0, 1.2, 2.8, 1.7, 2.2]
     bode = tuple(BodeObservation("sil" if i % 2 else "mm", 4.0, f, -10.0, -20.0, 0.5, f"{i}") for i, f in enumerate(freqs))
     obs = Observations((), bode, np.full(9, 4.0), np.full(9, 4.0), {"sigma": 0.1, "omega": 0.1, "bode_db": 0.5, "speed": 0.01})

@@ -7,9 +7,8 @@ import pytest
 from scipy.linalg import expm
 
 from refbike.dynamics.closed_loop import frequency_response
-from refbike.diagnosis.effects import (
-    ControlDelay, EffectLoop, ForkEncoderScale, Perturbation, SteerCoulombFriction, SteerViscousFriction, perturbation,
-)
+from refbike.diagnosis.effects import ControlDelay, ForkEncoderScale, SteerCoulombFriction
+from refbike.diagnosis.perturbation import EffectLoop, Perturbation, perturbation
 from refbike.diagnosis.simulate import QUIET, format_teensy_log, impulse_trial, sine_trial, write_teensy_log
 from refbike.trials.frequency_response import sine_fit_response
 from refbike.trials.recording import TEENSY_COLUMNS
@@ -82,7 +81,8 @@ def test_noisy_fit_close_to_quiet(thesis_plant, sil_only) -> None:
 @pytest.mark.parametrize("c", [0.3, -0.1])
 def test_viscous_friction_shifts_fitted_damping(thesis_plant, sil_only, c: float) -> None:
     base = _fit_after_push(impulse_trial(thesis_plant, sil_only, 2.0, noise=QUIET, duration_s=3.0, push_times_s=(1.0,))["lean_rate"])
-    p = perturbation([SteerViscousFriction(c)])
+    # negative damping lies outside the effect's bounds, but the simulator takes any viscous term
+    p = Perturbation(viscous=c)
     fit = _fit_after_push(impulse_trial(thesis_plant, sil_only, 2.0, perturbation=p, noise=QUIET, duration_s=3.0,
                                         push_times_s=(1.0,))["lean_rate"])
     assert (fit.sigma < base.sigma - 0.1) if c > 0 else (fit.sigma > base.sigma + 0.05)
@@ -158,9 +158,9 @@ class _ForkRateFeedback:
     """A test controller that leans on the fork rate: SIL, -1.5 deltadot and the hand torque."""
 
     def gains(self, speeds):
-        from refbike.dynamics.controllers import SilController
+        from refbike.dynamics.controllers import THESIS_SIL
         v = np.asarray(speeds, dtype=float).reshape(-1)
-        return SilController().feedback(v) + [0.0, 0.0, 0.0, -1.5], np.tile([0.0, 1.0], (v.size, 1))
+        return THESIS_SIL.feedback(v) + [0.0, 0.0, 0.0, -1.5], np.tile([0.0, 1.0], (v.size, 1))
 
 
 @pytest.mark.parametrize("source", ["exact", "backward_difference"])

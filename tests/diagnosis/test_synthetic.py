@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from refbike.diagnosis.effects import EFFECT_TYPES, ForkEncoderScale, ParameterError
+from refbike.diagnosis.effects import EFFECT_TYPES, ForkEncoderScale, ParameterErrorEffect
 from refbike.diagnosis.synthetic import BLIND_EFFECTS, generate_experiment, random_effect
 from refbike.trials.analysis import analyse_experiment
 from refbike.trials.manifest import load_experiment
@@ -19,7 +19,7 @@ def test_random_effect_draws_within_prior(thesis_plant) -> None:
     for _ in range(40):
         e = random_effect(rng, thesis_plant)
         seen.add(e.name)
-        if isinstance(e, ParameterError):
+        if isinstance(e, ParameterErrorEffect):
             lo, hi = e.prior_for(thesis_plant)[e.parameter]
             assert lo <= e.value <= hi
         else:

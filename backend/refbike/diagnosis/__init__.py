@@ -6,7 +6,8 @@ Modules: :mod:`.effects` (the contract's effect vocabulary, :class:`Perturbation
 mismatch localisation, joint fits, ranking and the report of contract section 4.
 """
 
-from .effects import EFFECT_TYPES, Effect, EffectLoop, Perturbation, make_effect, perturbation
+from .effects import EFFECT_TYPES, Effect, make_effect
+from .perturbation import EffectLoop, Perturbation, perturbation
 from .simulate import NoiseModel, QUIET, impulse_trial, simulate, sine_trial, write_teensy_log
 from .synthetic import SyntheticExperiment, generate_experiment, random_effect
 

@@ -1,7 +1,8 @@
 """The blind suite: experiments with one concealed effect, diagnosed without being told.
 
 :func:`blind_case` draws an effect of :data:`BLIND_CASES` with a detectable magnitude (uniform in
-a range that excludes the neutral value, so an "effect" of k = 0.99 is not asked for), simulates
+the effect class's ``BLIND`` range, which excludes the neutral value, so an "effect" of k = 0.99
+is not asked for), simulates
 an experiment with it (:func:`refbike.diagnosis.synthetic.generate_experiment`), diagnoses it and
 scores the result: whether the top-ranked model names the effect and how far its magnitude is.
 """
@@ -18,28 +19,16 @@ import numpy as np
 from refbike.dynamics.parameters import ParameterSet
 from refbike.trials.manifest import load_experiment
 
-from .effects import Effect, make_effect
+from .effects import EFFECT_TYPES, Effect, make_effect
 from .report import diagnose
 from .synthetic import generate_experiment
 
 __all__ = ["BLIND_CASES", "BlindResult", "blind_case", "draw_effect"]
 
-#: per effect: parameter -> detectable range drawn from (contract units); parameter errors relative
+#: per effect: parameter -> detectable range drawn from (contract units; parameter errors: factors on
+#: the nominal value); "none" conceals nothing
 BLIND_CASES: Mapping[str, Mapping[str, tuple[float, float]]] = {
-    "none": {},
-    "steer_viscous_friction": {"c": (0.15, 0.5)},
-    "steer_coulomb_friction": {"tau": (0.1, 0.3)},
-    "motor_torque_gain": {"k": (0.75, 0.9)},
-    "fork_encoder_scale": {"s": (0.75, 0.9)},
-    "lean_rate_gyro_scale": {"s": (0.85, 0.93)},
-    "speed_sensor_calibration": {"slope": (1.04, 1.1), "offset": (-0.15, -0.05)},
-    "control_delay": {"tau": (0.008, 0.02)},
-    "parameter_error": {"IBzz": (1.3, 1.6), "IBxx": (1.3, 1.6), "IFyy": (0.7, 0.85)},
-    # cornering stiffness: the literature's 0.15-0.35 per degree (domain brief, section 5). Relaxation
-    # lengths above ~0.15 m make this rig's SIL loop wobble (~11 Hz) at 1.5 m/s, so such a bike
-    # could not be recorded there: the suite draws from the lengths the trials can run with.
-    "tire_lateral_slip": {"relaxation_length": (0.06, 0.14), "cornering_stiffness": (8.6, 20.0)},
-}
+    "none": {}, **{name: cls.BLIND for name, cls in EFFECT_TYPES.items()}}
 
 
 def draw_effect(name: str, rng: np.random.Generator, nominal: ParameterSet) -> list[Effect]:
@@ -79,7 +68,7 @@ def _relative_error(truth: Mapping[str, float], found: Mapping[str, float], name
     For a parameter error the size is the deviation from the nominal value, so finding IBzz = 2.6
     when the truth is 2.65 and the lab believed 1.94 is a 7 % error, not 2 %.
     """
-    neutral = {"k": 1.0, "s": 1.0, "slope": 1.0}
+    neutral = EFFECT_TYPES[name].NEUTRAL
     errs = []
     for key, value in truth.items():
         if key not in found:

@@ -29,13 +29,11 @@ from scipy.signal import lfilter, ss2tf
 
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
-from .effects import Perturbation, plant_state_space
+from .effects import MOTOR_SCOPES
+from .perturbation import Perturbation, plant_state_space
 
 __all__ = ["MOTOR_SCOPES", "FORK_RATE_SOURCES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response",
            "free_response", "forced_response", "observed_start"]
-
-#: what a motor torque factor scales: the whole command, or everything but the SIL torque
-MOTOR_SCOPES: tuple[str, ...] = ("all", "except_sil")
 
 
 def _expm(M: NDArray[np.float64]) -> NDArray[np.float64]:

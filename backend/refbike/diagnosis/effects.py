@@ -1,71 +1,60 @@
 """The effect library: unmodelled effects that can explain a mismatch (contract section 4).
 
-Every effect of the contract's vocabulary is a frozen dataclass with its ``name``, its
-``parameters`` (a dict in the contract's units), hard physical ``BOUNDS`` and a ``PRIOR`` range
-(literature values, domain brief section 5) per parameter. :func:`perturbation` folds a list of
-effects into one :class:`Perturbation`, which both the linear loop (:class:`EffectLoop`) and the
-sampled simulator (:mod:`refbike.diagnosis.simulate`) apply, so the two cannot disagree.
+Every effect of the contract's vocabulary is a frozen dataclass that carries all the diagnosis
+knows about it: its ``name`` and ``parameters`` (contract units), per parameter the hard
+``BOUNDS`` (a value outside is refused, and the search fits inside them), the ``START`` of a fit,
+the ``PRIOR`` range (literature values, domain brief section 5), the ``BLIND`` range the blind
+suite draws a detectable magnitude from, and the ``NEUTRAL`` value at which it does nothing; and
+its :meth:`Effect.sentence` for the report.
 
-How each effect acts (``x = [phi, delta, phidot, deltadot]``, ``b`` the steer column of ``B``):
-
-- ``steer_viscous_friction`` c: steer torque ``-c deltadot`` on the true plant (``A += b [0,0,0,-c]``).
-- ``steer_coulomb_friction`` tau: ``-tau sign(deltadot)``; nonlinear, simulator only.
-- ``motor_torque_gain`` k: applied fork torque = k x commanded (whole controller output).
-- ``fork_encoder_scale`` s: the controller sees (and the log holds) ``s delta`` and ``s deltadot``.
-- ``lean_rate_gyro_scale`` s: the controller sees (and the log holds) ``s phidot``.
-- ``speed_sensor_calibration`` slope, offset: gains scheduled on ``slope v + offset``.
-- ``control_delay`` tau: the command reaches the motor tau s late; simulator only (a linear
-  approximation, e.g. Pade, is still to do).
-- ``parameter_error`` {name: value}: the *true* plant has that value; the controller's gains stay
-  designed from the nominal plant, so the error corrupts the matching exactly as on the bike.
-- ``tire_lateral_slip`` relaxation_length, cornering_stiffness: the true plant is the bicycle with
-  lateral tyre forces of :mod:`refbike.dynamics.tyres` (four more states: sideways speed, yaw
-  rate and the two tyre forces); the controller still reads the four Whipple states. Sampled loop
-  and simulator only (:class:`EffectLoop` keeps the Whipple plant).
-
-:func:`plant_state_space` gives the true plant of a perturbation at one speed for both the
-sampled loop and the simulator; its first four states are always ``[phi, delta, phidot, deltadot]``.
+How each effect acts on the loop: :mod:`refbike.diagnosis.perturbation`.
 """
 
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Callable, ClassVar, Mapping, Sequence
+from typing import Any, ClassVar, Mapping
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
-from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
-from refbike.dynamics.tyres import LateralMatrices, lateral_matrices, slip_state_space
-from refbike.dynamics.whipple import BenchmarkMatrices, benchmark_matrices, state_space
 
 __all__ = [
     "Effect", "SteerViscousFriction", "SteerCoulombFriction", "MotorTorqueGain", "ForkEncoderScale",
-    "LeanRateGyroScale", "SpeedSensorCalibration", "ControlDelay", "ParameterError", "TireLateralSlip",
-    "EFFECT_TYPES", "make_effect", "Perturbation", "perturbation", "plant_state_space", "EffectLoop",
+    "LeanRateGyroScale", "SpeedSensorCalibration", "ControlDelay", "ParameterErrorEffect", "TireLateralSlip",
+    "EFFECT_TYPES", "MOTOR_SCOPES", "make_effect",
 ]
 
 Range = tuple[float, float]
 
+#: what a motor torque factor scales: the whole command, or everything but the SIL torque
+MOTOR_SCOPES: tuple[str, ...] = ("all", "except_sil")
+
+
+def _ranges(ranges: Mapping[str, Range]) -> Mapping[str, Range]:
+    return MappingProxyType(dict(ranges))
+
 
 @dataclass(frozen=True)
 class Effect:
-    """Base class. Subclasses set ``name``, ``BOUNDS`` and ``PRIOR`` and their parameter fields.
+    """Base class. Subclasses set the class attributes below and their parameter fields.
 
-    ``BOUNDS`` are hard physical limits (a fit must stay inside), ``PRIOR`` the range the
-    literature or the lab's experience makes plausible (a start and a regulariser for fits).
+    Class attributes (per parameter, contract units)
+    ------------------------------------------------
+    BOUNDS : hard physical limits; a value outside is refused and a fit stays inside.
+    START : where a fit starts.
+    PRIOR : the range the literature or the lab's experience makes plausible.
+    BLIND : the range the blind suite draws a detectable magnitude from (excludes ``NEUTRAL``).
+    NEUTRAL : the value at which the effect does nothing (absent: it has none, e.g. tyre slip).
+    LINEAR : True when :class:`EffectLoop` (the linear closed loop) can represent it exactly.
     """
 
     name: ClassVar[str] = ""
     BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({})
     PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({})
-    #: the value of each parameter at which the effect does nothing
+    BLIND: ClassVar[Mapping[str, Range]] = MappingProxyType({})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({})
-    #: True when :class:`EffectLoop` (the linear closed loop) can represent it exactly
     LINEAR: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
@@ -93,6 +82,11 @@ class Effect:
         """``{"effect": name, "parameters": {...}}`` as in the contract's ranking."""
         return {"effect": self.name, "parameters": self.parameters}
 
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        """What the effect is, in words a lab member reads in the report (``nominal``: the
+        nominal plant's values, which a parameter error is stated against)."""
+        raise NotImplementedError
+
 
 @dataclass(frozen=True)
 class SteerViscousFriction(Effect):
@@ -100,9 +94,14 @@ class SteerViscousFriction(Effect):
 
     c: float = 0.0
     name: ClassVar[str] = "steer_viscous_friction"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"c": (-2.0, 5.0)})
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"c": (0.0, 0.5)})  # Moore 2012: 0.34 +/- 0.04
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"c": (0.0, 3.0)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"c": 0.2})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges({"c": (0.0, 0.5)})  # Moore 2012: 0.34 +/- 0.04
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"c": (0.15, 0.5)})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"c": 0.0})
+
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return f"viscous steer friction of {self.c:.3g} N m s/rad"
 
 
 @dataclass(frozen=True)
@@ -111,21 +110,39 @@ class SteerCoulombFriction(Effect):
 
     tau: float = 0.0
     name: ClassVar[str] = "steer_coulomb_friction"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.0, 2.0)})
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.0, 0.3)})  # Moore 2012: 0.15 +/- 0.05
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"tau": (0.0, 2.0)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"tau": 0.1})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges({"tau": (0.0, 0.3)})  # Moore 2012: 0.15 +/- 0.05
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"tau": (0.1, 0.3)})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"tau": 0.0})
     LINEAR: ClassVar[bool] = False
+
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return f"Coulomb steer friction of {self.tau:.3g} N m"
 
 
 @dataclass(frozen=True)
 class MotorTorqueGain(Effect):
-    """Fork motor torque factor ``k`` = applied / commanded."""
+    """Fork motor torque factor ``k`` = applied / commanded, on what ``scope`` says
+    (``"all"``: the whole command; ``"except_sil"``: all but the SIL torque)."""
 
     k: float = 1.0
+    scope: str = "all"
     name: ClassVar[str] = "motor_torque_gain"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"k": (0.1, 3.0)})
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"k": (0.7, 1.3)})
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"k": (0.3, 2.0)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"k": 0.9})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges({"k": (0.7, 1.3)})
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"k": (0.75, 0.9)})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"k": 1.0})
+
+    def __post_init__(self) -> None:
+        if self.scope not in MOTOR_SCOPES:
+            raise ValueError(f"motor_torque_gain.scope: must be one of {MOTOR_SCOPES}, got {self.scope!r}")
+        super().__post_init__()
+
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        what = "the commanded fork torque" if self.scope == "all" else "the fork torque beyond the SIL part"
+        return f"a fork motor that applies {self.k:.3g} x {what}"
 
 
 @dataclass(frozen=True)
@@ -134,9 +151,14 @@ class ForkEncoderScale(Effect):
 
     s: float = 1.0
     name: ClassVar[str] = "fork_encoder_scale"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.2, 5.0)})
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.7, 1.3)})
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"s": (0.5, 1.5)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"s": 0.9})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges({"s": (0.7, 1.3)})
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"s": (0.75, 0.9)})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"s": 1.0})
+
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return f"a fork encoder that reads {self.s:.3g} x the true angle"
 
 
 @dataclass(frozen=True)
@@ -145,9 +167,14 @@ class LeanRateGyroScale(Effect):
 
     s: float = 1.0
     name: ClassVar[str] = "lean_rate_gyro_scale"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.2, 5.0)})
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"s": (0.8, 1.2)})
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"s": (0.5, 1.5)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"s": 0.95})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges({"s": (0.8, 1.2)})
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"s": (0.85, 0.93)})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"s": 1.0})
+
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return f"a lean-rate gyro that reads {self.s:.3g} x the true rate"
 
 
 @dataclass(frozen=True)
@@ -157,10 +184,16 @@ class SpeedSensorCalibration(Effect):
     slope: float = 1.0
     offset: float = 0.0
     name: ClassVar[str] = "speed_sensor_calibration"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"slope": (0.5, 2.0), "offset": (-2.0, 2.0)})
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"slope": (0.8, 1.25), "offset": (-0.5, 0.5)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"slope": 1.02, "offset": 0.0})
     # the thesis's treadmill calibration: slope 1.06619, offset -0.12762 m/s
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"slope": (0.9, 1.15), "offset": (-0.3, 0.3)})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges({"slope": (0.9, 1.15), "offset": (-0.3, 0.3)})
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"slope": (1.04, 1.1), "offset": (-0.15, -0.05)})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"slope": 1.0, "offset": 0.0})
+
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return (f"a speed sensor reading {self.slope:.4g} v {self.offset:+.3g} m/s, so the gains are scheduled "
+                f"on the wrong speed")
 
 
 @dataclass(frozen=True)
@@ -169,28 +202,34 @@ class ControlDelay(Effect):
 
     tau: float = 0.0
     name: ClassVar[str] = "control_delay"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.0, 0.1)})
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType({"tau": (0.005, 0.015)})  # a 100 Hz loop
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"tau": (0.0, 0.06)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"tau": 0.01})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges({"tau": (0.005, 0.015)})  # a 100 Hz loop
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"tau": (0.008, 0.02)})
     NEUTRAL: ClassVar[Mapping[str, float]] = MappingProxyType({"tau": 0.0})
     LINEAR: ClassVar[bool] = False
 
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return f"a control delay of {1000 * self.tau:.3g} ms"
 
-#: hard limits and plausible relative ranges of a parameter error (relative to the nominal value)
-PARAMETER_ERROR_RELATIVE_BOUNDS: Range = (0.05, 20.0)
+
+#: plausible range of a parameter error relative to the nominal value
 PARAMETER_ERROR_RELATIVE_PRIOR: Range = (0.5, 2.0)
 
 
 @dataclass(frozen=True)
-class ParameterError(Effect):
+class ParameterErrorEffect(Effect):
     """The true plant has ``parameter = value`` (SI units); the gains stay designed from nominal.
 
-    Bounds and prior are relative to the nominal value (see :meth:`bounds_for`); the absolute
-    range of the parameter itself is checked by :class:`~refbike.dynamics.parameters.ParameterSet`.
+    Its ranges depend on the nominal plant (:meth:`bounds_for`, :meth:`start_for`,
+    :meth:`prior_for`); ``BLIND`` holds, per parameter the blind suite draws, a range of factors
+    on the nominal value.
     """
 
     parameter: str = "IBxx"
     value: float = 0.0
     name: ClassVar[str] = "parameter_error"
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"IBzz": (1.3, 1.6), "IBxx": (1.3, 1.6), "IFyy": (0.7, 0.85)})
 
     def __post_init__(self) -> None:
         if not (isinstance(self.value, (int, float)) and math.isfinite(self.value)):
@@ -200,26 +239,45 @@ class ParameterError(Effect):
     def parameters(self) -> dict[str, float]:
         return {self.parameter: float(self.value)}
 
-    def bounds_for(self, nominal: ParameterSet) -> dict[str, Range]:
-        """Hard limits of ``value`` given the nominal plant (magnitude 0.05x to 20x nominal)."""
-        return {self.parameter: _relative(nominal[self.parameter], PARAMETER_ERROR_RELATIVE_BOUNDS)}
+    @staticmethod
+    def bounds_for(nominal: ParameterSet, parameter: str) -> Range:
+        """Hard limits of the value: 1.5 x the parameter's stated uncertainty, else +/- 30 % of
+        nominal; a mass, a radius or an inertia other than a product of inertia stays above
+        0.1 x its nominal magnitude."""
+        value = nominal[parameter]
+        if parameter in nominal.uncertainty and any(nominal.uncertainty[parameter]):
+            minus, plus = nominal.uncertainty[parameter]
+            lo, hi = value - 1.5 * minus, value + 1.5 * plus
+        else:
+            lo, hi = sorted((0.7 * value, 1.3 * value))
+        positive = parameter.startswith(("m", "I")) and not parameter.endswith("xz") or parameter in ("w", "rR", "rF")
+        if positive:
+            lo = max(lo, 0.1 * abs(value))
+        if lo == hi:
+            lo, hi = value - 0.01, value + 0.01
+        return lo, hi
+
+    @classmethod
+    def start_for(cls, nominal: ParameterSet, parameter: str) -> float:
+        """Where a fit starts: the nominal value (inside the bounds)."""
+        lo, hi = cls.bounds_for(nominal, parameter)
+        return min(max(nominal[parameter], lo), hi)
 
     def prior_for(self, nominal: ParameterSet) -> dict[str, Range]:
         """Plausible range of ``value`` given the nominal plant (0.5x to 2x nominal)."""
-        return {self.parameter: _relative(nominal[self.parameter], PARAMETER_ERROR_RELATIVE_PRIOR)}
+        lo, hi = sorted(nominal[self.parameter] * f for f in PARAMETER_ERROR_RELATIVE_PRIOR)
+        return {self.parameter: (lo, hi)}
 
     @property
     def bounds(self) -> Mapping[str, Range]:
-        raise TypeError("parameter_error: bounds depend on the nominal plant; use bounds_for(nominal)")
+        raise TypeError("parameter_error: bounds depend on the nominal plant; use bounds_for(nominal, parameter)")
 
     @property
     def prior(self) -> Mapping[str, Range]:
         raise TypeError("parameter_error: the prior depends on the nominal plant; use prior_for(nominal)")
 
-
-def _relative(nominal: float, factors: Range) -> Range:
-    lo, hi = sorted((nominal * factors[0], nominal * factors[1]))
-    return (lo, hi)
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return f"{self.parameter} = {self.value:.4g} instead of {nominal[self.parameter]:.4g}"
 
 
 @dataclass(frozen=True)
@@ -233,20 +291,31 @@ class TireLateralSlip(Effect):
     relaxation_length: float = 0.2
     cornering_stiffness: float = 14.0
     name: ClassVar[str] = "tire_lateral_slip"
-    BOUNDS: ClassVar[Mapping[str, Range]] = MappingProxyType(
-        {"relaxation_length": (0.01, 1.0), "cornering_stiffness": (1.0, 60.0)})
-    PRIOR: ClassVar[Mapping[str, Range]] = MappingProxyType(
+    BOUNDS: ClassVar[Mapping[str, Range]] = _ranges({"relaxation_length": (0.02, 0.6), "cornering_stiffness": (3.0, 60.0)})
+    START: ClassVar[Mapping[str, float]] = MappingProxyType({"relaxation_length": 0.1, "cornering_stiffness": 14.0})
+    PRIOR: ClassVar[Mapping[str, Range]] = _ranges(
         {"relaxation_length": (0.175, 0.3), "cornering_stiffness": (0.15 * 180 / math.pi, 0.35 * 180 / math.pi)})
+    # cornering stiffness: the literature's 0.15-0.35 per degree. Relaxation lengths above ~0.15 m
+    # make this rig's SIL loop wobble (~11 Hz) at 1.5 m/s, so such a bike could not be recorded
+    # there: the blind suite draws from the lengths the trials can run with.
+    BLIND: ClassVar[Mapping[str, Range]] = _ranges({"relaxation_length": (0.06, 0.14), "cornering_stiffness": (8.6, 20.0)})
     LINEAR: ClassVar[bool] = False
+
+    def sentence(self, nominal: Mapping[str, float]) -> str:
+        return (f"tyres that slip sideways (relaxation length {self.relaxation_length:.3g} m, cornering "
+                f"stiffness {self.cornering_stiffness:.3g} per rad of slip, i.e. "
+                f"{self.cornering_stiffness * math.pi / 180:.3g} per degree)")
 
 
 EFFECT_TYPES: Mapping[str, type[Effect]] = MappingProxyType({cls.name: cls for cls in (
     SteerViscousFriction, SteerCoulombFriction, MotorTorqueGain, ForkEncoderScale, LeanRateGyroScale,
-    SpeedSensorCalibration, ControlDelay, ParameterError, TireLateralSlip)})
+    SpeedSensorCalibration, ControlDelay, ParameterErrorEffect, TireLateralSlip)})
 
 
-def make_effect(name: str, parameters: Mapping[str, float]) -> Effect:
+def make_effect(name: str, parameters: Mapping[str, float], *, scope: str = "all") -> Effect:
     """Build an effect from the contract's ``{"effect": name, "parameters": {...}}`` form.
+
+    ``scope`` is for ``motor_torque_gain`` only (see :class:`MotorTorqueGain`).
 
     Examples
     --------
@@ -259,216 +328,14 @@ def make_effect(name: str, parameters: Mapping[str, float]) -> Effect:
         if len(parameters) != 1:
             raise ValueError(f"parameter_error: needs exactly one parameter, got {dict(parameters)}")
         (key, value), = parameters.items()
-        return ParameterError(parameter=key, value=float(value))
+        return ParameterErrorEffect(parameter=key, value=float(value))
     cls = EFFECT_TYPES[name]
     unknown = set(parameters) - set(cls.BOUNDS)
     if unknown:
         raise ValueError(f"{name}: unknown parameter(s) {sorted(unknown)} (known: {', '.join(cls.BOUNDS)})")
-    return cls(**{k: float(v) for k, v in parameters.items()})
-
-
-@dataclass(frozen=True)
-class Perturbation:
-    """All effects of a hypothesis folded into one set of numbers (neutral = nominal model).
-
-    Attributes
-    ----------
-    plant_changes : dict of str to float
-        True-plant parameter values that differ from nominal (SI units).
-    viscous : float
-        Added steer viscous friction, N m s/rad.
-    coulomb : float
-        Coulomb steer friction, N m.
-    motor_gain : float
-        Applied / commanded fork torque.
-    fork_scale, gyro_scale : float
-        Measured / true fork angle (and rate) and lean rate.
-    speed_slope, speed_offset : float
-        ``v_measured = slope v + offset`` (offset m/s).
-    delay : float
-        Command transport delay, s.
-    tyre : tuple of float or None
-        ``(relaxation_length m, cornering_stiffness 1/rad)`` when the tyres slip, else None.
-    """
-
-    plant_changes: Mapping[str, float] = field(default_factory=dict)
-    viscous: float = 0.0
-    coulomb: float = 0.0
-    motor_gain: float = 1.0
-    fork_scale: float = 1.0
-    gyro_scale: float = 1.0
-    speed_slope: float = 1.0
-    speed_offset: float = 0.0
-    delay: float = 0.0
-    tyre: tuple[float, float] | None = None
-
-    @property
-    def sensor_scale(self) -> NDArray[np.float64]:
-        """Measured / true per state ``[phi, delta, phidot, deltadot]``."""
-        return np.array([1.0, self.fork_scale, self.gyro_scale, self.fork_scale])
-
-    def measured_speed(self, v: ArrayLike) -> NDArray[np.float64]:
-        """Speed the gains are scheduled on, m/s."""
-        return self.speed_slope * np.asarray(v, dtype=float) + self.speed_offset
-
-    def true_plant(self, nominal: ParameterSet) -> ParameterSet:
-        """The bicycle as it really is."""
-        if not self.plant_changes:
-            return nominal
-        return nominal.with_values(self.plant_changes, name=f"{nominal.name} with parameter errors")
-
-
-def perturbation(effects: Sequence[Effect]) -> Perturbation:
-    """Fold effects into one :class:`Perturbation` (repeated kinds combine: frictions add, scales multiply).
-
-    Raises
-    ------
-    ValueError
-        For two ``tire_lateral_slip`` effects (a bicycle has one pair of tyres).
-    """
-    changes: dict[str, float] = {}
-    tyre: tuple[float, float] | None = None
-    out: dict[str, float] = dict(viscous=0.0, coulomb=0.0, motor_gain=1.0, fork_scale=1.0, gyro_scale=1.0,
-                                 speed_slope=1.0, speed_offset=0.0, delay=0.0)
-    for e in effects:
-        if isinstance(e, SteerViscousFriction):
-            out["viscous"] += e.c
-        elif isinstance(e, SteerCoulombFriction):
-            out["coulomb"] += e.tau
-        elif isinstance(e, MotorTorqueGain):
-            out["motor_gain"] *= e.k
-        elif isinstance(e, ForkEncoderScale):
-            out["fork_scale"] *= e.s
-        elif isinstance(e, LeanRateGyroScale):
-            out["gyro_scale"] *= e.s
-        elif isinstance(e, SpeedSensorCalibration):
-            out["speed_offset"] = e.slope * out["speed_offset"] + e.offset
-            out["speed_slope"] *= e.slope
-        elif isinstance(e, ControlDelay):
-            out["delay"] += e.tau
-        elif isinstance(e, ParameterError):
-            changes[e.parameter] = float(e.value)
-        elif isinstance(e, TireLateralSlip):
-            if tyre is not None:
-                raise ValueError("tire_lateral_slip: given twice; a hypothesis has one tyre model")
-            tyre = (float(e.relaxation_length), float(e.cornering_stiffness))
-        else:
-            raise TypeError(f"effects: {e!r} is not an Effect")
-    return Perturbation(plant_changes=MappingProxyType(changes), tyre=tyre, **out)
-
-
-_MATRICES: "OrderedDict[tuple[int, tuple[tuple[str, float], ...]], tuple[ParameterSet, BenchmarkMatrices, list[LateralMatrices], dict[Any, Any]]]" = OrderedDict()
-
-
-def _true_matrices(nominal: ParameterSet, p: Perturbation) -> tuple[BenchmarkMatrices, Callable[[], LateralMatrices], dict[Any, Any]]:
-    """The true plant's matrices, memoised: a fit evaluates the same plant at every speed and
-    frequency, and building and checking the parameter set costs more than the loop itself.
-    The third item memoises the plant's state space per speed and tyre."""
-    key = (id(nominal), tuple(sorted(p.plant_changes.items())))
-    hit = _MATRICES.get(key)
-    if hit is None or hit[0] is not nominal:
-        true = p.true_plant(nominal)
-        hit = (nominal, benchmark_matrices(true), [], {})
-        _MATRICES[key] = hit
-        if len(_MATRICES) > 512:
-            _MATRICES.popitem(last=False)
-    else:
-        _MATRICES.move_to_end(key)
-    entry = hit
-
-    def lateral() -> LateralMatrices:
-        if not entry[2]:
-            entry[2].append(lateral_matrices(p.true_plant(nominal)))
-        return entry[2][0]
-    return entry[1], lateral, entry[3]
-
-
-def plant_state_space(nominal: ParameterSet, p: Perturbation, speed: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The true open-loop plant of a perturbation at one true speed (viscous friction included).
-
-    Parameters
-    ----------
-    nominal : ParameterSet
-    p : Perturbation
-    speed : float
-        True speed, m/s.
-
-    Returns
-    -------
-    A : ndarray (n, n)
-        ``n = 4`` (Whipple) or 8 (with tyre slip); the first four states are
-        ``[phi, delta, phidot, deltadot]``.
-    B : ndarray (n, 2)
-        Input ``[T_phi, T_delta]``, N m.
-    """
-    mats, lateral, memo = _true_matrices(nominal, p)
-    key = (float(speed), p.tyre)
-    hit = memo.get(key)
-    if hit is None:
-        if p.tyre is None:
-            A, B = state_space(mats, np.array([float(speed)]))
-            hit = (A[0].copy(), np.asarray(B).reshape(4, 2).copy())
-        else:
-            hit = slip_state_space(lateral(), float(speed), *p.tyre)
-        if len(memo) > 256:
-            memo.clear()
-        memo[key] = hit
-    A, B = hit[0].copy(), hit[1].copy()
-    A[:, 3] -= B[:, 1] * p.viscous
-    return A, B
-
-
-@dataclass(frozen=True)
-class EffectLoop:
-    """The linear closed loop with the linear effects of a :class:`Perturbation`.
-
-    ``x' = (A_true - b c e4' + k b F(v_m) S) x + B [[1, 0], k G(v_m)] [T_phi, T_hand]`` with ``S``
-    the sensor scales and ``v_m`` the measured speed. Same interface as
-    :class:`~refbike.dynamics.closed_loop.ClosedLoop` (``matrices``, call), so
-    :func:`~refbike.dynamics.closed_loop.frequency_response` and
-    :func:`~refbike.dynamics.modes.eigen_sweep` accept it. Coulomb friction, delay and tyre slip
-    are ignored here (``strict=True`` refuses them instead).
-
-    Attributes
-    ----------
-    nominal : ParameterSet
-        The model the controller was designed from.
-    controller : Controller
-        Gains designed from ``nominal`` (e.g. ``SilOnly`` or ``ModelMatching(nominal, ...)``).
-    perturbation : Perturbation
-    strict : bool
-    """
-
-    nominal: ParameterSet
-    controller: Controller
-    perturbation: Perturbation = field(default_factory=Perturbation)
-    strict: bool = False
-
-    def __post_init__(self) -> None:
-        p = self.perturbation
-        if self.strict and (p.coulomb != 0.0 or p.delay != 0.0 or p.tyre is not None):
-            raise ValueError("EffectLoop: Coulomb friction, delay and tyre slip need the sampled loop or the simulator")
-        object.__setattr__(self, "_true", p.true_plant(self.nominal))
-
-    @property
-    def true_plant(self) -> ParameterSet:
-        """The plant with the parameter errors applied."""
-        return self._true  # type: ignore[attr-defined,no-any-return]
-
-    def matrices(self, speeds: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(A_cl (n, 4, 4), B_cl (n, 4, 2))`` at true speeds (m/s), input ``[T_phi, T_hand]``."""
-        p = self.perturbation
-        v = np.asarray(speeds, dtype=float).reshape(-1)
-        A, B = state_space(self.true_plant, v)
-        F, G = self.controller.gains(p.measured_speed(v))
-        row = p.motor_gain * F * p.sensor_scale
-        row[:, 3] -= p.viscous
-        b = B[..., :, 1:2]
-        A_cl = A + b * row[..., None, :]
-        mix = np.zeros(G.shape[:-1] + (2, 2))
-        mix[..., 0, 0] = 1.0
-        mix[..., 1, :] = p.motor_gain * G
-        return A_cl, B @ mix
-
-    def __call__(self, speeds: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self.matrices(speeds)[0]
+    values = {k: float(v) for k, v in parameters.items()}
+    if cls is MotorTorqueGain:
+        return MotorTorqueGain(**values, scope=scope)
+    if scope != "all":
+        raise ValueError(f"{name}: only motor_torque_gain takes a scope, got {scope!r}")
+    return cls(**values)

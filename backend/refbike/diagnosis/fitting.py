@@ -1,7 +1,8 @@
 """Hypotheses, their joint fit to every observation, and the penalised criterion that ranks them.
 
 A hypothesis is one or more *components*, each an effect of the contract's vocabulary with its
-free parameters, start values and physical bounds. :func:`fit_hypothesis` fits all components
+free parameters, start values and physical bounds (those of the effect's class in
+:mod:`refbike.diagnosis.effects`). :func:`fit_hypothesis` fits all components
 at once to all observations of both controller states (robust least squares on residuals
 standardised by the trial-to-trial scatter), and returns the parameters, 95 % intervals from the
 Jacobian, the robust chi-square and BIC = chi2 + k ln n.
@@ -20,7 +21,8 @@ from scipy.optimize import least_squares
 from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.parameters import REQUIRED_NAMES, ParameterSet
 
-from .effects import Effect, make_effect, perturbation
+from .effects import EFFECT_TYPES, MOTOR_SCOPES, Effect, ParameterErrorEffect, make_effect
+from .perturbation import perturbation
 from .observations import Observations
 from .predict import Model, Prediction, Setting, error_measures, phase_residuals, predict
 
@@ -62,7 +64,20 @@ class Component:
         return self.effect
 
     def make(self, values: Sequence[float]) -> Effect:
-        return make_effect(self.effect, dict(zip(self.keys, map(float, values))))
+        return make_effect(self.effect, dict(zip(self.keys, map(float, values))), scope=self.scope)
+
+    @classmethod
+    def of(cls, effect: type[Effect], scope: str = "all") -> "Component":
+        """The component of an effect class, with its start and bounds."""
+        keys = tuple(effect.BOUNDS)
+        return cls(effect.name, keys, tuple(effect.START[k] for k in keys), tuple(effect.BOUNDS[k][0] for k in keys),
+                   tuple(effect.BOUNDS[k][1] for k in keys), scope=scope)
+
+    @classmethod
+    def parameter_error(cls, nominal: ParameterSet, name: str) -> "Component":
+        """The component of an error in parameter ``name`` of the nominal plant."""
+        lo, hi = ParameterErrorEffect.bounds_for(nominal, name)
+        return cls("parameter_error", (name,), (ParameterErrorEffect.start_for(nominal, name),), (lo,), (hi,))
 
 
 @dataclass(frozen=True)
@@ -93,45 +108,19 @@ class Hypothesis:
         return Model(perturbation=p, coulomb=p.coulomb, motor_scope=scope)
 
 
-def _parameter_range(nominal: ParameterSet, name: str) -> tuple[float, float]:
-    """Physically bounded range of a parameter error: 1.5 x its uncertainty, else +/- 30 %."""
-    value = nominal[name]
-    if name in nominal.uncertainty and any(nominal.uncertainty[name]):
-        minus, plus = nominal.uncertainty[name]
-        lo, hi = value - 1.5 * minus, value + 1.5 * plus
-    else:
-        lo, hi = sorted((0.7 * value, 1.3 * value))
-    positive = name.startswith(("m", "I")) and not name.endswith("xz") or name in ("w", "rR", "rF")
-    if positive:
-        lo = max(lo, 0.1 * abs(value))
-    if lo == hi:
-        lo, hi = value - 0.01, value + 0.01
-    return lo, hi
-
-
 def single_components(nominal: ParameterSet, parameters: Sequence[str] | None = None) -> list[Component]:
-    """Every single-effect component of the vocabulary.
+    """Every single-effect component of the vocabulary (a motor torque factor once per scope).
 
     Parameter errors are offered for ``parameters`` (default: every parameter of the linear
     model except g).
     """
-    comps = [
-        Component("steer_viscous_friction", ("c",), (0.2,), (0.0,), (3.0,)),
-        Component("steer_coulomb_friction", ("tau",), (0.1,), (0.0,), (2.0,)),
-        Component("motor_torque_gain", ("k",), (0.9,), (0.3,), (2.0,), scope="all"),
-        Component("motor_torque_gain", ("k",), (0.9,), (0.3,), (2.0,), scope="except_sil"),
-        Component("fork_encoder_scale", ("s",), (0.9,), (0.5,), (1.5,)),
-        Component("lean_rate_gyro_scale", ("s",), (0.95,), (0.5,), (1.5,)),
-        Component("speed_sensor_calibration", ("slope", "offset"), (1.02, 0.0), (0.8, -0.5), (1.25, 0.5)),
-        Component("control_delay", ("tau",), (0.01,), (0.0,), (0.06,)),
-        Component("tire_lateral_slip", ("relaxation_length", "cornering_stiffness"), (0.1, 14.0), (0.02, 3.0), (0.6, 60.0)),
-    ]
+    comps = []
+    for effect in EFFECT_TYPES.values():
+        if effect is not ParameterErrorEffect:
+            scopes = MOTOR_SCOPES if effect.name == "motor_torque_gain" else ("all",)
+            comps += [Component.of(effect, scope) for scope in scopes]
     names = [n for n in (parameters or REQUIRED_NAMES) if n != "g"]
-    for name in names:
-        lo, hi = _parameter_range(nominal, name)
-        start = min(max(nominal[name], lo), hi)
-        comps.append(Component("parameter_error", (name,), (start,), (lo,), (hi,)))
-    return comps
+    return comps + [Component.parameter_error(nominal, name) for name in names]
 
 
 def residuals(obs: Observations, pred: Prediction, use_speed: bool) -> NDArray[np.float64]:

@@ -24,7 +24,7 @@ from refbike.trials.frequency_response import sine_fit_response
 from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
-from .effects import EffectLoop, Perturbation
+from .perturbation import EffectLoop, Perturbation
 from .observations import Observations, wrap_deg
 
 __all__ = ["CachedController", "Setting", "Model", "Prediction", "predict", "estimator_bias", "error_measures",

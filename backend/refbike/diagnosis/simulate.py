@@ -32,7 +32,7 @@ from refbike.dynamics.whipple import benchmark_matrices
 from refbike.trials.recording import TEENSY_COLUMNS, Recording, TrialMetadata
 from refbike.trials.teensy_writer import format_teensy_log, write_teensy_log  # the simulated bike's log, in the one format
 
-from .effects import Perturbation, plant_state_space
+from .perturbation import Perturbation, plant_state_space
 
 __all__ = ["NoiseModel", "QUIET", "simulate", "impulse_trial", "sine_trial", "format_teensy_log", "write_teensy_log"]
 
@@ -87,7 +87,7 @@ def simulate(nominal: ParameterSet, controller: Controller, speed: float, durati
     duration_s : float
         Length of the trial, s.
     perturbation : Perturbation, optional
-        The unmodelled effects (see :func:`refbike.diagnosis.effects.perturbation`).
+        The unmodelled effects (see :func:`refbike.diagnosis.perturbation.perturbation`).
     lean_torque, hand_torque : callable, optional
         True lean torque (unmeasured push) and the rider's hand torque (measured) as functions of
         time (s -> N m, vectorised).

@@ -17,12 +17,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from refbike.dynamics.controllers import Controller, ModelMatching, SilController, SilOnly
+from refbike.dynamics.controllers import THESIS_SIL, Controller, ModelMatching, SilController, SilOnly
 from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.parameters import ParameterSet, save_parameter_set
 
 from .discrete import sampled_loop
-from .effects import EFFECT_TYPES, Effect, ParameterError, Perturbation, make_effect, perturbation
+from .effects import EFFECT_TYPES, Effect, ParameterErrorEffect, make_effect
+from .perturbation import Perturbation, perturbation
 from .simulate import NoiseModel, impulse_trial, sine_trial, write_teensy_log
 
 __all__ = ["SyntheticExperiment", "generate_experiment", "random_effect", "BLIND_EFFECTS", "THESIS_MATCHING"]
@@ -63,8 +64,8 @@ def random_effect(rng: np.random.Generator, nominal: ParameterSet, names: Sequen
     name = str(rng.choice(list(names)))
     if name == "parameter_error":
         param = str(rng.choice([p for p in BLIND_PARAMETERS if p in nominal]))
-        lo, hi = ParameterError(parameter=param, value=nominal[param]).prior_for(nominal)[param]
-        return ParameterError(parameter=param, value=float(rng.uniform(lo, hi)))
+        lo, hi = ParameterErrorEffect(parameter=param, value=nominal[param]).prior_for(nominal)[param]
+        return ParameterErrorEffect(parameter=param, value=float(rng.uniform(lo, hi)))
     cls = EFFECT_TYPES[name]
     return make_effect(name, {k: float(rng.uniform(*r)) for k, r in cls.PRIOR.items()})
 
@@ -95,7 +96,7 @@ def _check_stable(nominal: ParameterSet, controllers: Mapping[str, Controller], 
 
 
 def generate_experiment(folder: str | os.PathLike[str], nominal: ParameterSet, effects: Sequence[Effect] = (), *,
-                        sil: SilController = SilController(), matching: Mapping[str, Any] | None = THESIS_MATCHING,
+                        sil: SilController = THESIS_SIL, matching: Mapping[str, Any] | None = THESIS_MATCHING,
                         impulse_speeds: Sequence[float] = (1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0),
                         sine_speed: float = 4.0, sine_frequencies: Sequence[float] = (1.0, 1.5, 2.0, 2.5, 3.0),
                         noise: NoiseModel = NoiseModel(), seed: int = 0) -> SyntheticExperiment:

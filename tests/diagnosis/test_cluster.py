@@ -1,0 +1,37 @@
+"""The diagnosis's fits as Dask tasks: same results, in order, progress per finished task, cancel."""
+
+from __future__ import annotations
+
+import pytest
+
+from refbike.diagnosis.cluster import DaskRunner
+from refbike.diagnosis.search import Cancelled, SerialRunner
+
+
+def _task(setting, obs, a, b):
+    return (setting, obs, a * b)
+
+
+@pytest.fixture(scope="module")
+def client():
+    distributed = pytest.importorskip("distributed")
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as c:
+        yield c
+
+
+def test_dask_runner_gives_the_serial_results_in_order(client) -> None:
+    tasks = [(i, i + 1) for i in range(7)]
+    labels = [f"task {i}" for i in range(7)]
+    seen: list[tuple[float, str]] = []
+    serial = SerialRunner("S", "O").map(_task, tasks, labels, (0.0, 1.0))
+    runner = DaskRunner(client, "S", "O", progress=lambda f, m: seen.append((f, m)))
+    assert runner.map(_task, tasks, labels, (0.2, 0.6)) == serial == [("S", "O", i * (i + 1)) for i in range(7)]
+    runner.close()
+    fractions = [f for f, _ in seen]
+    assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(0.6) and len(seen) == 8
+
+
+def test_dask_runner_cancels(client) -> None:
+    runner = DaskRunner(client, "S", "O", cancelled=lambda: True)
+    with pytest.raises(Cancelled):
+        runner.map(_task, [(1, 2)], ["one"], (0.0, 1.0))
