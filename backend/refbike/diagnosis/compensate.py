@@ -49,7 +49,8 @@ from refbike.dynamics.matching import solve_reference
 from refbike.dynamics.modes import eigen_sweep
 
 from .discrete import discrete_bode, discrete_weave, sampled_loop
-from .effects import Effect, Perturbation, make_effect, perturbation
+from .effects import Effect, make_effect
+from .perturbation import Perturbation, perturbation
 from .predict import Model
 
 __all__ = ["COULOMB_FRACTION", "DiagnosedModel", "diagnosed_model", "CompensationDesign", "design_compensation",
