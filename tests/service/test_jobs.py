@@ -8,21 +8,21 @@ import time
 
 import pytest
 
-from refbike.service.jobs import JOB_KINDS, JobContext, JobFailed, Worker, job_kind, run_one, submit_job
+from refbike.service import job_queue
+from refbike.service.job_queue import JOB_KIND_NAMES, submit_job
+from refbike.service.jobs import JOB_KINDS, JobContext, JobFailed, Worker, run_one
 from svc_support import BENCHMARK_DOC, Env, make_env
 
 _runs: collections.Counter = collections.Counter()
 _lock = threading.Lock()
 
 
-@job_kind("test_count")
 def _count(ctx: JobContext) -> dict:
     with _lock:
         _runs[(ctx.params["tag"], ctx.params["n"])] += 1
     return {"n": ctx.params["n"]}
 
 
-@job_kind("test_wait")
 def _wait(ctx: JobContext) -> None:
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:
@@ -31,9 +31,16 @@ def _wait(ctx: JobContext) -> None:
     raise JobFailed("was never cancelled")
 
 
-@job_kind("test_fail")
 def _fail(ctx: JobContext) -> None:
     raise JobFailed("speeds must be positive", "speeds")
+
+
+@pytest.fixture(autouse=True)
+def _test_kinds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The kinds these tests run, added to the registry (and the queue's names) for one test."""
+    for name, fn in (("test_count", _count), ("test_wait", _wait), ("test_fail", _fail)):
+        monkeypatch.setitem(JOB_KINDS, name, fn)
+    monkeypatch.setattr(job_queue, "JOB_KIND_NAMES", JOB_KIND_NAMES | {"test_count", "test_wait", "test_fail"})
 
 
 def _poll(env: Env, job_id: int, statuses: set[str], timeout: float = 30) -> dict:
@@ -144,7 +151,12 @@ def test_in_process_worker_runs_jobs_of_the_app(migrated_url: str) -> None:
 
 
 def test_registered_kinds() -> None:
-    assert {"sensitivity", "push", "analysis", "diagnosis"} <= set(JOB_KINDS)
+    assert {"sensitivity", "push", "analysis", "diagnosis", "record", "match_sensitivity"} <= set(JOB_KINDS)
+
+
+def test_the_registry_runs_every_kind_the_queue_accepts() -> None:
+    test_kinds = {"test_count", "test_wait", "test_fail"}  # added by the fixture
+    assert set(JOB_KINDS) - test_kinds == JOB_KIND_NAMES
 
 
 SHARED = __import__("pathlib").Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-thesis-2024"

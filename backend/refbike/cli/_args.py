@@ -6,31 +6,23 @@ import numpy as np
 
 from refbike.cli import CliError
 from refbike.dynamics.parameters import ParameterSet, load_parameter_set
+from refbike.service.speed_grid import SpeedGridError, parse_grid
 
 
 def speed_range(text: str) -> np.ndarray:
-    """``START:STOP:N`` -> N speeds from START to STOP inclusive, m/s."""
-    parts = text.split(":")
+    """``START:STOP:N`` -> N speeds from START to STOP inclusive, m/s (the API's grammar)."""
     try:
-        start, stop, n = float(parts[0]), float(parts[1]), int(parts[2])
-    except (IndexError, ValueError):
-        raise CliError(f"--speeds: expected START:STOP:N such as 0:10:101, got {text!r}") from None
-    if len(parts) != 3 or n < 1 or not stop >= start or not np.isfinite([start, stop]).all():
-        raise CliError(f"--speeds: expected START:STOP:N with STOP >= START and N >= 1, got {text!r}")
-    if n > 1 and stop == start:
-        raise CliError(f"--speeds: START equals STOP but N is {n}")
-    return np.linspace(start, stop, n)
+        return parse_grid(text, form="range")
+    except SpeedGridError as exc:
+        raise CliError(f"--speeds: {exc}") from None
 
 
 def speed_list(text: str) -> np.ndarray:
-    """``S1,S2,...`` -> speeds, m/s (must be positive)."""
+    """``S1,S2,...`` -> positive, increasing speeds, m/s (the API's grammar)."""
     try:
-        speeds = np.array([float(s) for s in text.split(",") if s.strip()])
-    except ValueError:
-        raise CliError(f"--speeds: expected comma-separated speeds in m/s, got {text!r}") from None
-    if speeds.size == 0 or not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
-        raise CliError(f"--speeds: give positive speeds in m/s, got {text!r}")
-    return speeds
+        return parse_grid(text, form="list", positive=True)
+    except SpeedGridError as exc:
+        raise CliError(f"--speeds: {exc}") from None
 
 
 def assignments(text: str, option: str) -> dict[str, float]:

@@ -10,10 +10,9 @@ from typing import AsyncIterator
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 
-from refbike.service import job_kinds  # noqa: F401  (registers the job kinds)
 from refbike.service.db import make_engine, make_sessionmaker
 from refbike.service.eigen_cache import EigenCache
-from refbike.service.jobs import Worker
+from refbike.service.jobs.worker import Worker
 from refbike.service.problems import PROBLEM_RESPONSES, ProblemModel, install_problem_handlers, problem_response
 from refbike.service.settings import Settings
 from refbike.store.repositories import NotFound

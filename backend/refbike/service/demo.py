@@ -10,7 +10,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from refbike.service import auth
-from refbike.service.compute import parse_document, solve_design
+from refbike.service.design_store import solve_design
+from refbike.service.parameter_docs import parse_document
 from refbike.service.demo_data import BENCHMARK, THESIS_DESIGN, THESIS_PLANT
 from refbike.service.settings import Settings
 from refbike.store import repositories as repo

@@ -15,7 +15,6 @@ bounded by total size (default 32 MiB per process) and evicts the least recently
 
 from __future__ import annotations
 
-import json
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
@@ -24,17 +23,14 @@ from typing import Any
 import numpy as np
 from fastapi.responses import Response
 
+from refbike.service.encoding import render_json
+
 __all__ = ["EigenCache", "grid_key", "render_json", "eigen_response"]
 
 
 def grid_key(speeds: np.ndarray) -> bytes:
     """The speed grid as exact float64 bytes: ``0:10:3`` and ``0,5,10`` are the same key."""
     return np.ascontiguousarray(speeds, dtype=np.float64).tobytes()
-
-
-def render_json(doc: Any) -> bytes:
-    """Bytes exactly as FastAPI's default JSONResponse renders ``doc``."""
-    return json.dumps(doc, ensure_ascii=False, allow_nan=False, indent=None, separators=(",", ":")).encode("utf-8")
 
 
 class EigenCache:

@@ -13,6 +13,7 @@ from sqlalchemy.exc import IntegrityError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from refbike.dynamics.errors import DynamicsError, ParameterError
+from refbike.service.errors import ServiceError
 
 __all__ = ["Problem", "ProblemModel", "install_problem_handlers", "PROBLEM_RESPONSES", "problem_response"]
 
@@ -89,6 +90,10 @@ def install_problem_handlers(app: FastAPI) -> None:
         detail = exc.detail if isinstance(exc.detail, str) else ""
         return problem_response(exc.status_code, _TITLES.get(exc.status_code, "Error"), detail,
                                 headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(ServiceError)
+    async def _service(_: Request, exc: ServiceError) -> JSONResponse:
+        return problem_response(exc.status, exc.title, str(exc), exc.field)
 
     @app.exception_handler(ParameterError)
     async def _parameter(_: Request, exc: ParameterError) -> JSONResponse:

@@ -1,12 +1,10 @@
-"""One router per resource."""
+"""One router per resource; the app factory includes :data:`ROUTERS` (nothing else imports a router)."""
 
-from refbike.service.routers import auth, bicycles, designs, devices, gain_tables, jobs, trials, users
+from refbike.service.routers import (
+    auth, bicycles, design_preview, design_theory, designs, devices, gain_tables, jobs, recordings, trial_review, trials,
+    users, windows,
+)
 
 ROUTERS = [auth.router, users.router, bicycles.router, designs.router, gain_tables.router, devices.router,
-           trials.router, jobs.router]
-from refbike.service.routers import plots  # noqa: E402  (the numbers behind the browser UI's plots)
-ROUTERS.append(plots.router)
-from refbike.service.routers import windows  # noqa: E402  (adjusted analysis windows kept per trial)
-ROUTERS.append(windows.router)
-from refbike.service.routers import recordings  # noqa: E402  (trial recordings from a device)
-ROUTERS.append(recordings.router)
+           trials.router, jobs.router, design_preview.router, design_theory.router, trial_review.router, windows.router,
+           recordings.router]

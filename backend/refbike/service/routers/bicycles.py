@@ -7,7 +7,9 @@ from fastapi.responses import PlainTextResponse, Response
 from sqlalchemy import select
 
 from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parameter_set_from_dict
-from refbike.service.compute import eigen_doc, parse_document, parse_speeds
+from refbike.service.eigen_docs import eigen_doc
+from refbike.service.parameter_docs import parse_document
+from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.eigen_cache import eigen_response
 from refbike.service.problems import Problem
@@ -18,7 +20,6 @@ from refbike.store.models import Bicycle, BicycleRevision
 
 router = APIRouter(prefix="/bicycles", tags=["bicycles"])
 
-SPEEDS_HELP = "START:STOP:N (m/s) or a comma-separated list"
 _CONFLICT = {409: {"description": "Based on an outdated version; `current` holds the current revision"}}
 
 
@@ -95,6 +96,6 @@ async def eigenvalues(request: Request, bicycle_id: IdPath, _: Reader, db: Sessi
                       speeds: str = Query("0:10:101", description=SPEEDS_HELP, max_length=20000),
                       version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> Response:
     rev_id, rev_version = repo.bicycle_revision_id(db, bicycle_id, version)  # immutable: cached per (revision, grid)
-    grid = parse_speeds(speeds)
+    grid = parse_grid(speeds)
     return eigen_response(request.app.state.eigen_cache, ("bicycle", bicycle_id, rev_version, rev_id), grid,
                           lambda: eigen_doc(parameter_set_from_dict(db.get(BicycleRevision, rev_id).document), grid))

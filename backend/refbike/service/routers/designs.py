@@ -2,36 +2,22 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 from sqlalchemy import select
 
-from refbike.dynamics.parameters import parameter_set_from_dict
-from refbike.service.compute import design_reference_system, eigen_doc, parse_speeds, solve_design
+from refbike.service.design_store import design_fields, reference_system, restored_fields
+from refbike.service.eigen_docs import eigen_doc
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.eigen_cache import eigen_response
-from refbike.service.routers.bicycles import SPEEDS_HELP
 from refbike.service.schemas import DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, Restore, IdPath, MAX_ID
 from refbike.service.serializers import conflicts_as_problems, design_out, design_revision_out
+from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.store import repositories as repo
 from refbike.store.models import Design, DesignRevision
 
 router = APIRouter(prefix="/designs", tags=["designs"])
 _CONFLICT = {409: {"description": "Based on an outdated version; `current` holds the current revision"}}
-
-
-def _solved_fields(db: Any, bicycle_id: int, plant_version: int | None, changes: dict, dependent: list, solve_at: Any,
-                   message: str) -> dict[str, Any]:
-    plant_rev = repo.bicycle_revision(db, bicycle_id, plant_version)
-    plant = parameter_set_from_dict(plant_rev.document)
-    solved = solve_design(plant, dict(changes), list(dependent), solve_at)
-    suggestions = solved.pop("suggestions", None)
-    if suggestions:
-        solved["violations"] = list(solved["violations"]) + [{"suggested_dependent_sets": suggestions}]
-    return {"plant_revision_id": plant_rev.id, "changes": dict(changes), "dependent": list(dependent),
-            "solve_at": solve_at, "message": message, **solved}
 
 
 @router.get("", response_model=list[DesignOut], summary="List reference designs")
@@ -45,7 +31,7 @@ def list_designs(_: Reader, db: SessionDep, bicycle_id: int | None = Query(defau
 @router.post("", response_model=DesignOut, status_code=201,
              summary="Create a reference design (solved against the plant revision; an infeasible one is kept with its report)")
 def create_design(body: DesignIn, user: DesignerUser, db: SessionDep) -> dict:
-    fields = _solved_fields(db, body.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
+    fields = design_fields(db, body.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
     rev = repo.add_design(db, body.name, body.bicycle_id, fields, user.id)
     return design_out(repo.get_design(db, rev.design_id), rev)
 
@@ -59,7 +45,7 @@ def get_design(design_id: IdPath, _: Reader, db: SessionDep) -> dict:
 @router.put("/{design_id}", response_model=DesignRevisionOut, summary="Save an edit as a new revision", responses=_CONFLICT)
 def save_design(design_id: IdPath, body: DesignSave, user: DesignerUser, db: SessionDep) -> dict:
     design = repo.get_design(db, design_id)
-    fields = _solved_fields(db, design.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
+    fields = design_fields(db, design.bicycle_id, body.plant_version, body.changes, body.dependent, body.solve_at, body.message)
     with conflicts_as_problems():
         return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id, body.name))
 
@@ -78,17 +64,9 @@ def get_revision(design_id: IdPath, version: IdPath, _: Reader, db: SessionDep) 
              summary="Bring an old revision back as a new revision", responses=_CONFLICT)
 def restore(design_id: IdPath, body: Restore, user: DesignerUser, db: SessionDep) -> dict:
     old = repo.design_revision(db, design_id, body.version)
-    fields = {c: getattr(old, c) for c in ("plant_revision_id", "changes", "dependent", "solve_at", "status", "reference",
-                                           "dependent_values", "residual", "feasible", "violations")}
-    fields.update(message=body.message or f"restored version {old.version}", restored_from=old.version)
+    fields = restored_fields(old, body.message)
     with conflicts_as_problems():
         return design_revision_out(repo.save_design_revision(db, design_id, body.base_version, fields, user.id))
-
-
-def _reference_eigen(rev: DesignRevision, grid: Any) -> dict:
-    plant = parameter_set_from_dict(rev.plant_revision.document)
-    fields = {"reference": rev.reference, "changes": rev.changes, "dependent": rev.dependent}
-    return eigen_doc(design_reference_system(plant, fields), grid)
 
 
 @router.get("/{design_id}/eigenvalues", response_model=EigenOut,
@@ -99,6 +77,6 @@ async def eigenvalues(request: Request, design_id: IdPath, _: Reader, db: Sessio
     # design revisions are immutable and name one immutable plant revision: the sweep of
     # (revision, grid) never changes, so it is served from the cache once computed
     rev_id, rev_version = repo.design_revision_id(db, design_id, version)
-    grid = parse_speeds(speeds)
+    grid = parse_grid(speeds)
     return eigen_response(request.app.state.eigen_cache, ("design", design_id, rev_version, rev_id), grid,
-                          lambda: _reference_eigen(db.get(DesignRevision, rev_id), grid))
+                          lambda: eigen_doc(reference_system(db.get(DesignRevision, rev_id)), grid))

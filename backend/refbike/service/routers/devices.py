@@ -6,10 +6,11 @@ from fastapi import APIRouter
 from sqlalchemy import select, update
 
 from refbike.dynamics.errors import MatchingInfeasible
-from refbike.dynamics.parameters import parameter_set_from_dict
-from refbike.service.compute import push_gate
+from refbike.service.design_loading import solve_revision
+from refbike.service.errors import Invalid
+from refbike.service.gain_table_store import push_gate
 from refbike.service.deps import PusherUser, Reader, SessionDep
-from refbike.service.jobs import submit_job
+from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
 from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, PushIn, PushOut, IdPath
 from refbike.service.serializers import device_out, push_out
@@ -96,13 +97,10 @@ def _safety_gate(db, device_id: int, table: GainTable, user_id: int) -> None:
         failures = ["the safety gate needs the design the table was computed from; store it with its design"]
         report = None
     else:
-        rev = table.design_revision
-        plant = parameter_set_from_dict(rev.plant_revision.document)
-        fields = {"changes": rev.changes, "dependent": rev.dependent, "solve_at": rev.solve_at}
         try:
-            report = push_gate(plant, fields, table.speeds, table.F_total, table.G)
+            report = push_gate(solve_revision(table.design_revision), table.speeds, table.F_total, table.G)
             failures = report.failures()
-        except (MatchingInfeasible, ValueError) as exc:
+        except (Invalid, MatchingInfeasible, ValueError) as exc:
             report, failures = None, [f"the design cannot be checked: {exc}"]
     if not failures:
         return

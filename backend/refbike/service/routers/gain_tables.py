@@ -9,15 +9,15 @@ from typing import Callable, Literal
 from fastapi import APIRouter, Response
 from sqlalchemy import select
 
-from refbike.dynamics.errors import MatchingInfeasible
-from refbike.dynamics.parameters import parameter_set_from_dict
-from refbike.service.compute import c_header, csv_text, gain_table_for_design, gain_table_hash
+from refbike.service.design_loading import solve_revision
+from refbike.service.gain_table_store import c_header, csv_text, gain_table_for_design, gain_table_hash
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.problems import Problem
 from refbike.service.schemas import GainTableFromDesignIn, GainTableIn, GainTableOut, IdPath
 from refbike.service.serializers import gain_table_out
 from refbike.store import repositories as repo
 from refbike.store.models import GainTable
+from refbike.store.repositories import NotFound
 
 router = APIRouter(prefix="/gain-tables", tags=["gain tables"])
 
@@ -64,12 +64,9 @@ def create_table_from_design(body: GainTableFromDesignIn, user: DesignerUser, db
     if not body.v_min < body.v_max:
         raise Problem(422, "Invalid request", f"v_min {body.v_min} must be below v_max {body.v_max}", "v_min")
     rev = repo.design_revision(db, body.design_id, body.design_version)
-    plant = parameter_set_from_dict(rev.plant_revision.document)
-    fields = {"changes": rev.changes, "dependent": rev.dependent, "solve_at": rev.solve_at}
+    design = solve_revision(rev)
     try:
-        numbers = gain_table_for_design(plant, fields, body.v_min, body.v_max, body.tolerance)
-    except MatchingInfeasible as exc:
-        raise Problem(422, "Design not matchable", str(exc), "design_id") from None
+        numbers = gain_table_for_design(design, body.v_min, body.v_max, body.tolerance)
     except ValueError as exc:
         raise Problem(422, "Invalid request", str(exc), "tolerance") from None
     note = (f"computed from design {body.design_id} v{rev.version}: weave within {numbers.weave_error_bound:.2%} of the exact "
@@ -103,7 +100,7 @@ def _store(db, response: Response, user_id: int, name: str, speeds, F_total, G, 
 def _table(db, table_id: int) -> GainTable:
     row = db.get(GainTable, table_id)
     if row is None:
-        raise Problem(404, "Not found", f"no gain table {table_id}", "table_id")
+        raise NotFound(f"no gain table {table_id}", "table_id")
     return row
 
 

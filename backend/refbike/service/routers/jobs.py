@@ -3,25 +3,19 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Query
-from sqlalchemy import select, update
+from sqlalchemy import select
 
 from refbike.service.auth import allowed
 from refbike.service.deps import CurrentUser, DesignerUser, Reader, SessionDep, TrialsUser
-from refbike.service.jobs import TERMINAL, submit_job
+from refbike.service.job_queue import cancel_job as cancel, get_job as load_job, submit_job
 from refbike.service.problems import Problem
 from refbike.service.schemas import DiagnosisIn, DiagnosisOut, JobIn, JobOut, IdPath
 from refbike.service.serializers import diagnosis_out, job_out
 from refbike.store import repositories as repo
-from refbike.store.models import DiagnosisRun, Job, Trial, utcnow
+from refbike.store.models import DiagnosisRun, Job, Trial
+from refbike.store.repositories import NotFound
 
 router = APIRouter(tags=["jobs"])
-
-
-def _job(db, job_id: int) -> Job:
-    row = db.get(Job, job_id)
-    if row is None:
-        raise Problem(404, "Not found", f"no job {job_id}", "job_id")
-    return row
 
 
 @router.get("/jobs", response_model=list[JobOut], summary="Jobs, newest first")
@@ -42,23 +36,15 @@ def create_job(body: JobIn, user: DesignerUser, db: SessionDep) -> dict:
 
 @router.get("/jobs/{job_id}", response_model=JobOut, summary="One job: status, progress, result")
 def get_job(job_id: IdPath, _: Reader, db: SessionDep) -> dict:
-    return job_out(_job(db, job_id))
+    return job_out(load_job(db, job_id))
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobOut, summary="Cancel a job (its creator or an admin)")
 def cancel_job(job_id: IdPath, user: CurrentUser, db: SessionDep) -> dict:
-    job = _job(db, job_id)
+    job = load_job(db, job_id)
     if job.created_by != user.id and not allowed(user.role, "admin"):
         raise Problem(403, "Forbidden", "only the job's creator or an admin may cancel it")
-    if job.status in TERMINAL:
-        raise Problem(409, "Conflict", f"job {job_id} has already {job.status}", "job_id")
-    db.rollback()
-    # a queued job is cancelled at once; a running one at its next progress report
-    db.execute(update(Job).where(Job.id == job_id, Job.status == "queued")
-               .values(status="cancelled", cancel_requested=True, finished_at=utcnow(), message="cancelled before it started"))
-    db.execute(update(Job).where(Job.id == job_id, Job.status == "running").values(cancel_requested=True))
-    db.commit()
-    return job_out(_job(db, job_id))
+    return job_out(cancel(db, job))
 
 
 @router.post("/diagnosis-runs", response_model=DiagnosisOut, status_code=202, summary="Diagnose trials against a design (background job)")
@@ -84,5 +70,5 @@ def list_diagnoses(_: Reader, db: SessionDep) -> list[dict]:
 def get_diagnosis(run_id: IdPath, _: Reader, db: SessionDep) -> dict:
     row = db.get(DiagnosisRun, run_id)
     if row is None:
-        raise Problem(404, "Not found", f"no diagnosis run {run_id}", "run_id")
+        raise NotFound(f"no diagnosis run {run_id}", "run_id")
     return diagnosis_out(row)

@@ -1,6 +1,6 @@
 """Trial recordings from a device: start (a ``record`` background job) and stop.
 
-A recording runs as a job (``refbike.service.recording``); poll ``GET /api/jobs/{id}``: while it
+A recording runs as a job (``refbike.service.jobs.record``); poll ``GET /api/jobs/{id}``: while it
 records, ``result`` holds ``seconds_recorded`` and ``rows``; when it has succeeded, ``result.trial_id``
 names the stored trial. ``POST /api/jobs/{id}/cancel`` discards a recording, ``POST
 /api/recordings/{id}/stop`` ends it and stores the trial.
@@ -12,16 +12,16 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from sqlalchemy import select, update
+from sqlalchemy import select
 
 from refbike.service.auth import PERMISSIONS, allowed
 from refbike.service.deps import CurrentUser, SessionDep
-from refbike.service.jobs import TERMINAL, submit_job
+from refbike.service.job_queue import MAX_DURATION_S, stop_recording as stop, submit_job
 from refbike.service.problems import Problem
-from refbike.service.recording import MAX_DURATION_S, STOP_KEY
 from refbike.service.schemas import IdPath, JobOut
 from refbike.service.serializers import job_out
-from refbike.store.models import Device, Job, User, utcnow
+from refbike.store.models import Device, Job, User
+from refbike.store.repositories import NotFound
 
 router = APIRouter(tags=["recordings"])
 
@@ -83,7 +83,7 @@ def _running_recording(db, device_id: int) -> Job | None:
 def start_recording(device_id: IdPath, body: RecordingIn, user: RecorderUser, db: SessionDep) -> dict:
     device = db.get(Device, device_id)
     if device is None:
-        raise Problem(404, "Not found", f"no device {device_id}", "device_id")
+        raise NotFound(f"no device {device_id}", "device_id")
     if device.retired:
         raise Problem(409, "Conflict", f"device {device_id} is retired", "device_id")
     busy = _running_recording(db, device_id)
@@ -100,16 +100,7 @@ def start_recording(device_id: IdPath, body: RecordingIn, user: RecorderUser, db
 def stop_recording(job_id: IdPath, user: RecorderUser, db: SessionDep) -> dict:
     job = db.get(Job, job_id)
     if job is None or job.kind != "record":
-        raise Problem(404, "Not found", f"no recording job {job_id}", "job_id")
+        raise NotFound(f"no recording job {job_id}", "job_id")
     if job.created_by != user.id and not allowed(user.role, "admin"):
         raise Problem(403, "Forbidden", "only the recording's creator or an admin may stop it")
-    if job.status in TERMINAL:
-        raise Problem(409, "Conflict", f"recording {job_id} has already {job.status}", "job_id")
-    params = {**(job.params or {}), STOP_KEY: True}
-    db.rollback()
-    # a queued recording has nothing to store: it is cancelled; a running one stops at its next tick
-    db.execute(update(Job).where(Job.id == job_id, Job.status == "queued")
-               .values(status="cancelled", cancel_requested=True, finished_at=utcnow(), message="stopped before it started"))
-    db.execute(update(Job).where(Job.id == job_id, Job.status == "running").values(params=params))
-    db.commit()
-    return job_out(db.get(Job, job_id))
+    return job_out(stop(db, job))

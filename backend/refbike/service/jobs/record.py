@@ -19,22 +19,25 @@ commands are sent to it.
 
 from __future__ import annotations
 
-import hashlib
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-from refbike.service.jobs import JobCancelled, JobContext, JobFailed, job_kind
-from refbike.store.models import Device, Job, Trial
+from device_bridge.errors import BridgeError, DeviceNack
+from device_bridge.messages import Ack, ControllerMode, Perturb, PerturbationKind, SimSetSpeed
+from device_bridge.push import set_controller
+from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
+from device_bridge.transport import SerialTransport
+from refbike.service.errors import ServiceError
+from refbike.service.job_queue import MAX_DURATION_S, STOP_KEY
+from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
+from refbike.service.trial_store import store_trial
+from refbike.store.models import Device, Job
 from refbike.trials.filenames import trial_file_name
 
-__all__ = ["record", "is_legacy_csv", "MAX_DURATION_S", "STOP_KEY"]
+__all__ = ["run", "is_legacy_csv"]
 
-#: longest recording when no duration is given (the job then runs until stopped)
-MAX_DURATION_S = 1800.0
-#: the key the stop route sets in the job's params
-STOP_KEY = "stop_requested"
 _TICK_S = 0.2
 #: impulse pushes as the analysis expects them: 4 N m s (about 0.5 rad/s of lean rate), the bike at rest
 #: for 3 s before each, 8 s apart
@@ -88,9 +91,6 @@ class _Perturber:
         self._next = float(self.spec["first_s"]) if self.spec else None
 
     def tick(self, elapsed: float, remaining: float | None) -> None:
-        from device_bridge.errors import BridgeError
-        from device_bridge.messages import Ack, Perturb, PerturbationKind
-
         if self.spec is None or self._next is None or elapsed < self._next:
             return
         s = self.spec
@@ -113,10 +113,6 @@ class _Perturber:
 
 def _configure(link: Any, speed_mps: float, controller: str) -> list[str]:
     """Treadmill speed (simulator only) and controller state; returns notes on what was refused."""
-    from device_bridge.errors import DeviceNack
-    from device_bridge.messages import Ack, ControllerMode, SimSetSpeed
-    from device_bridge.push import set_controller
-
     notes = []
     try:
         link.request(SimSetSpeed(float(speed_mps)), Ack)
@@ -132,15 +128,8 @@ def _configure(link: Any, speed_mps: float, controller: str) -> list[str]:
     return notes
 
 
-@job_kind("record")
-def record(ctx: JobContext) -> dict[str, Any]:
+def run(ctx: JobContext) -> dict[str, Any]:
     """Record a trial from a device and store it (see the module docstring)."""
-    from device_bridge.errors import BridgeError
-    from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
-    from device_bridge.transport import SerialTransport
-    from refbike.service.problems import Problem
-    from refbike.service.routers.trials import parse_trial
-
     p = ctx.params
     kind, controller, speed = p["kind"], p["controller"], float(p["speed_mps"])
     frequency = p.get("frequency_hz")
@@ -154,7 +143,7 @@ def record(ctx: JobContext) -> dict[str, Any]:
     filename = trial_file_name(kind, controller, speed, frequency)
     notes: list[str] = []
     stopped_by = "duration"
-    with tempfile.TemporaryDirectory(prefix="refbike-record-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"refbike-job-{ctx.job_id}-") as tmp:
         path = Path(tmp) / filename
         link = None
         recorder: Any = None
@@ -209,25 +198,15 @@ def record(ctx: JobContext) -> dict[str, Any]:
     rows = content.count(b"\n") - 1
     if rows <= 0:
         raise JobFailed(f"no telemetry arrived from {device_name} ({url}) in {seconds:.1f} s", "device_id")
-    try:
-        meta = parse_trial(content, filename, kind, controller, speed, frequency)
-    except Problem as exc:
-        raise JobFailed(f"the recording does not parse: {exc.detail if hasattr(exc, 'detail') else exc}") from None
     info = {"device_id": p["device_id"], "device": device_name, "job_id": ctx.job_id, "source": "csv" if legacy else "frames",
             "seconds": round(seconds, 2), "rows": rows, "gaps": gaps,
             "stopped_by": stopped_by, "perturbations_sent": perturber.sent, "notes": notes + perturber.errors}
-    meta["recording"] = info
-    digest = hashlib.sha256(content).hexdigest()
-    m = meta["metadata"]
     with ctx.sessions() as db:
-        existing = db.query(Trial.id).filter(Trial.sha256 == digest).scalar()
-        if existing is not None:
-            raise JobFailed(f"these bytes are already stored as trial {existing}")
-        row = Trial(filename=filename, content=content, sha256=digest, size=len(content), kind=m["kind"],
-                    controller=m["controller"], speed_mps=m["speed_mps"], frequency_hz=m["frequency_hz"], meta=meta,
-                    review_status="pending", created_by=ctx.user_id)
-        db.add(row)
-        db.commit()
-        trial_id = row.id
+        try:
+            row = store_trial(db, content, filename, ctx.user_id, kind=kind, controller=controller, speed_mps=speed,
+                              frequency_hz=frequency, extra_meta={"recording": info})
+        except ServiceError as exc:
+            raise JobFailed(f"the recording was not stored: {exc}") from None
+        trial_id, digest = row.id, row.sha256
     return {"trial_id": trial_id, "filename": filename, "sha256": digest, "seconds_recorded": round(seconds, 2),
             "rows": rows, "recording": False, **{k: info[k] for k in ("source", "stopped_by", "perturbations_sent", "notes")}}

@@ -1,0 +1,47 @@
+"""The ``push`` job: stage, verify and activate a gain table on a device (``device_bridge.push``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from device_bridge.push import PushOutcome, push_table
+from device_bridge.table import GainTable as DeviceTable
+from device_bridge.transport import SerialTransport
+from refbike.service.encoding import plain
+from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
+from refbike.store.models import Device, GainTable, Push, User, utcnow
+
+__all__ = ["run"]
+
+
+def run(ctx: JobContext) -> dict[str, Any]:
+    """Push the job's table; the push row records the outcome (``succeeded``, ``unconfirmed``, ``failed``)."""
+    with ctx.sessions() as db:
+        row = db.get(Push, ctx.params["push_id"])
+        if row is None:
+            raise JobFailed(f"no push {ctx.params['push_id']}", "push_id")
+        device, table = db.get(Device, row.device_id), db.get(GainTable, row.gain_table_id)
+        user = db.get(User, row.user_id) if row.user_id else None
+        serial_url, who = device.serial_url, user.username if user else "refbike"
+        speeds, F, G = table.speeds, table.F_total, table.G
+    result: Any = None
+    try:
+        image = DeviceTable(np.asarray(speeds), np.asarray(F), np.asarray(G))
+        with SerialTransport(serial_url) as transport:
+            result = push_table(transport, image, who=who, progress=lambda p: ctx.progress(0.05 + 0.9 * p.fraction, p.stage))
+        outcome = {PushOutcome.ACTIVATED: "succeeded", PushOutcome.UNCONFIRMED: "unconfirmed"}.get(result.outcome, "failed")
+        detail = result.reason or f"activated, image crc {result.image_crc:#010x}"
+    except JobCancelled:
+        outcome, detail = "failed", "cancelled before the table was sent"
+    except Exception as exc:  # a bad URL, a refused table or a dead port is an outcome to record
+        outcome, detail = "failed", f"{type(exc).__name__}: {exc}"
+    with ctx.sessions() as db:
+        row = db.get(Push, ctx.params["push_id"])
+        row.outcome, row.detail, row.finished_at = outcome, detail[:4000], utcnow()
+        db.commit()
+    report = {"push_id": ctx.params["push_id"], "outcome": outcome, "detail": detail, "result": plain(result)}
+    if outcome == "failed":
+        raise JobFailed(detail)
+    return report
