@@ -47,7 +47,7 @@ from device_bridge.messages import (
     Verify,
     VerifyReply,
 )
-from device_bridge.table import TABLE_SCHEMA_ID, GainTable
+from device_bridge.table import COMPENSATED_SCHEMA_ID, TABLE_SCHEMA_ID, GainTable
 from device_bridge.transport import SerialTransport
 
 __all__ = [
@@ -155,13 +155,25 @@ class PushResult:
 ProgressCallback = Callable[[PushProgress], Any]
 
 
-def connect(transport: SerialTransport) -> HelloReply:
-    """Exchange HELLO; raises ``SchemaMismatch`` if protocol or table layout differ."""
-    reply = transport.request(Hello(PROTOCOL_VERSION, TABLE_SCHEMA_ID), HelloReply)
-    if reply.protocol_version != PROTOCOL_VERSION or reply.table_schema_id != TABLE_SCHEMA_ID:
+def connect(transport: SerialTransport, table_schema_id: int = TABLE_SCHEMA_ID) -> HelloReply:
+    """Exchange HELLO for tables of ``table_schema_id``; raises ``SchemaMismatch`` if the device
+    speaks another protocol or cannot run that table layout (an old firmware asked for a
+    compensated table refuses it here, before anything is staged)."""
+    try:
+        reply = transport.request(Hello(PROTOCOL_VERSION, table_schema_id), HelloReply)
+    except DeviceNack as exc:
+        if exc.code != NackCode.SCHEMA_MISMATCH:
+            raise
+        version, schema = exc.detail >> 16, exc.detail & 0xFFFF
+        what = " (it cannot run a compensation block)" if table_schema_id == COMPENSATED_SCHEMA_ID else ""
+        raise SchemaMismatch(
+            f"device speaks protocol {version} up to table schema {schema}{what}; "
+            f"host asked for protocol {PROTOCOL_VERSION} schema {table_schema_id}"
+        ) from exc
+    if reply.protocol_version != PROTOCOL_VERSION or reply.table_schema_id != table_schema_id:
         raise SchemaMismatch(
             f"device speaks protocol {reply.protocol_version} schema {reply.table_schema_id}, "
-            f"host speaks protocol {PROTOCOL_VERSION} schema {TABLE_SCHEMA_ID}"
+            f"host speaks protocol {PROTOCOL_VERSION} schema {table_schema_id}"
         )
     return reply
 
@@ -189,6 +201,7 @@ class _Push:
         self.image = table.to_image()
         self.crc = crc32(self.image)
         self.n_rows = table.n_rows
+        self.schema_id = table.schema_id
         self.progress = progress
         self.chunk_size = chunk_size
         self.window = window
@@ -208,7 +221,7 @@ class _Push:
 
     def run(self) -> StatusReply:
         self.report("connect", 0)
-        self.hello = connect(self.transport)
+        self.hello = connect(self.transport, self.schema_id)
         self.before = read_status(self.transport)
         self.stage()
         self.verify()

@@ -12,6 +12,10 @@ them with g++ on the host. Line format (hex is lowercase, ``-`` stands for no by
     interp V F1 F2 F3 F4 G1 G2       gains of the last table at measured speed V (m/s)
     torque V X1 X2 X3 X4 THAND TFORK fork torque (N m) of the last table
     store  OP ARGS... EXPECT         a table-store step (see firmware/test/test_firmware.cpp)
+    ctable N CRC IMAGE               a compensated (schema 2) image of N rows and its CRC-32
+    command VM X1 X2 X3 X4 THAND LIMIT T
+                                     the firmware law's command (N m) of the last compensated
+                                     table, to be matched to 1e-9 (``GainTable.fork_torque``)
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from device_bridge.messages import (
 )
 from device_bridge.table import GainTable
 
-__all__ = ["generate_vectors", "vector_table", "write_vectors"]
+__all__ = ["generate_vectors", "vector_table", "vector_compensated_table", "command_probes", "write_vectors"]
 
 
 def _hex(data: bytes) -> str:
@@ -48,6 +52,28 @@ def vector_table(n_rows: int = 12, seed: int = 4) -> GainTable:
     F = np.column_stack([-30 + 4 * speeds, 10 - speeds, -5 / speeds, rng.normal(0, 0.5, n_rows)])
     G = np.column_stack([rng.normal(0, 0.1, n_rows), 0.8 + 0.02 * speeds])
     return GainTable(speeds, F, G)
+
+
+def vector_compensated_table(n_rows: int = 10, seed: int = 5) -> GainTable:
+    """A deterministic compensated table: every entry of the block away from its identity."""
+    plain = vector_table(n_rows, seed)
+    return GainTable.with_compensation(plain.speeds, plain.F, plain.G, fork_encoder_scale=0.82, lean_rate_gyro_scale=1.05,
+                                       speed_slope=1.062, speed_offset=-0.12, motor_torque_gain=0.9,
+                                       steer_viscous_friction=0.3, coulomb_tau=0.2, coulomb_width=0.05)
+
+
+def command_probes(seed: int = 13) -> list[tuple[float, tuple[float, float, float, float], float, float]]:
+    """``(v_m, measured state, hand torque, motor limit)`` probes: both ends, between rows, the
+    tanh's linear and saturated ranges, and a clipped command."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for v in (0.3, 1.0, 1.234, 2.9, 4.4, 6.2, 7.5, 12.0):
+        for rate in (0.0, 0.01, -0.04, 0.3, -2.0):
+            x = (float(rng.normal(0, 0.05)), float(rng.normal(0, 0.05)), float(rng.normal(0, 0.5)), rate)
+            out.append((v, x, float(rng.normal(0, 1)), 1e9))
+    out.append((3.0, (0.3, 0.2, 2.0, 5.0), 3.0, 5.0))
+    out.append((3.0, (-0.3, -0.2, -2.0, -5.0), -3.0, 5.0))
+    return out
 
 
 def _frame_vectors() -> Iterator[str]:
@@ -97,6 +123,12 @@ def generate_vectors() -> list[str]:
         x = rng.normal(0, 0.2, 4)
         hand = float(rng.normal(0, 1))
         lines.append("torque " + " ".join(f"{value:.9g}" for value in (v, *x, hand, table.fork_torque(v, x, hand))))
+    comp = vector_compensated_table()
+    image = comp.to_image()
+    lines.append(f"ctable {comp.n_rows} {crc32(image):08x} {image.hex()}")
+    for v, x, hand, limit in command_probes():
+        command = comp.fork_torque(v, x, hand, limit)
+        lines.append("command " + " ".join(repr(float(value)) for value in (v, *x, hand, limit, command)))
     return lines
 
 

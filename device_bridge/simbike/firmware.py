@@ -46,7 +46,7 @@ from device_bridge.messages import (
 from device_bridge.errors import MessageError
 from device_bridge.simbike.bicycle import SimulatedBicycle
 from device_bridge.simbike.table_store import StoreRefusal, StoredTable, TableStore
-from device_bridge.table import MAX_ROWS, TABLE_SCHEMA_ID
+from device_bridge.table import MAX_ROWS, SUPPORTED_SCHEMA_IDS
 
 __all__ = ["FIRMWARE_VERSION", "Flash", "SimulatedFirmware"]
 
@@ -72,9 +72,15 @@ class SimulatedFirmware:
         Persistent storage shared across reboots.
     seed : int or None
         Seeds the boot ids.
+    schemas : tuple of int
+        Table layouts it runs; ``(1,)`` emulates a firmware from before the compensation block.
     """
 
-    def __init__(self, bicycle: SimulatedBicycle | None = None, flash: Flash | None = None, seed: int | None = None) -> None:
+    def __init__(self, bicycle: SimulatedBicycle | None = None, flash: Flash | None = None, seed: int | None = None,
+                 schemas: tuple[int, ...] = SUPPORTED_SCHEMA_IDS) -> None:
+        if not schemas or any(s not in SUPPORTED_SCHEMA_IDS for s in schemas):
+            raise ValueError(f"schemas: each must be one of {SUPPORTED_SCHEMA_IDS}, got {schemas}")
+        self.schemas = tuple(sorted(schemas))
         self.bicycle = bicycle
         self.flash = flash or Flash()
         self.rng = random.Random(seed)
@@ -93,7 +99,7 @@ class SimulatedFirmware:
         """
         self.boot_count += 1
         self.boot_id = self.rng.getrandbits(32)
-        self.store = TableStore(active=self.flash.active, previous=self.flash.previous)
+        self.store = TableStore(active=self.flash.active, previous=self.flash.previous, schemas=self.schemas)
         self.store.activations = self.activations
         self.decoder = FrameDecoder()
         self.mode = ControllerMode.SIL
@@ -129,9 +135,9 @@ class SimulatedFirmware:
         """Run one decoded request; raise ``StoreRefusal`` to NACK it."""
         store = self.store
         if isinstance(request, Hello):
-            if request.protocol_version != PROTOCOL_VERSION or request.table_schema_id != TABLE_SCHEMA_ID:
-                raise StoreRefusal(NackCode.SCHEMA_MISMATCH, (PROTOCOL_VERSION << 16) | TABLE_SCHEMA_ID)
-            return HelloReply(PROTOCOL_VERSION, TABLE_SCHEMA_ID, MAX_ROWS, CHUNK_DATA_MAX, self.boot_id, FIRMWARE_VERSION)
+            if request.protocol_version != PROTOCOL_VERSION or request.table_schema_id not in self.schemas:
+                raise StoreRefusal(NackCode.SCHEMA_MISMATCH, (PROTOCOL_VERSION << 16) | max(self.schemas))
+            return HelloReply(PROTOCOL_VERSION, request.table_schema_id, MAX_ROWS, CHUNK_DATA_MAX, self.boot_id, FIRMWARE_VERSION)
         if isinstance(request, StatusRequest):
             return self.status()
         if isinstance(request, StageBegin):

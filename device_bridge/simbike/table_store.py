@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from device_bridge.framing import crc32
 from device_bridge.messages import NackCode, StagingState
-from device_bridge.table import MAX_ROWS, ROW_BYTES, GainTable, validate_image
+from device_bridge.table import MAX_ROWS, SUPPORTED_SCHEMA_IDS, GainTable, image_schema, validate_image
 
 __all__ = ["StoreRefusal", "StoredTable", "TableStore"]
 
@@ -57,9 +57,11 @@ class TableStore:
     staging: bytearray = field(default_factory=bytearray)
     last_activated_transfer: int = 0
     activations: list[bytes] = field(default_factory=list)
+    #: table layouts this firmware runs (an old firmware: schema 1 only, so it refuses a compensated image)
+    schemas: tuple[int, ...] = SUPPORTED_SCHEMA_IDS
 
     def begin(self, transfer_id: int, n_rows: int, total_bytes: int, image_crc: int) -> int:
-        if not 1 <= n_rows <= MAX_ROWS or total_bytes != n_rows * ROW_BYTES:
+        if not 1 <= n_rows <= MAX_ROWS or image_schema(n_rows, total_bytes) not in self.schemas:
             raise StoreRefusal(NackCode.TOO_LARGE, MAX_ROWS)
         self.state = StagingState.RECEIVING
         self.transfer_id, self.n_rows, self.total_bytes = transfer_id, n_rows, total_bytes

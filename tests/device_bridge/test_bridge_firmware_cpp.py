@@ -49,7 +49,7 @@ def test_firmware_library_passes_on_the_python_vectors(firmware_test_binary: Pat
     run = subprocess.run([str(firmware_test_binary), str(vectors)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "0 failures" in run.stdout
-    for kind in ("crc32", "cobs", "frame", "reject", "push", "interp", "torque"):
+    for kind in ("crc32", "cobs", "frame", "reject", "push", "interp", "torque", "ctable", "command"):
         assert f"{kind} vectors: 0" not in run.stdout
 
 
@@ -60,10 +60,29 @@ def test_firmware_tests_fail_on_a_wrong_vector(firmware_test_binary: Path, tmp_p
     fields = lines[index].split()
     fields[2] = repr(float(fields[2]) + 0.5)  # F1 off by 0.5 N m/rad
     lines[index] = " ".join(fields)
+    cmd = next(k for k, line in enumerate(lines) if line.startswith("command "))
+    fields = lines[cmd].split()
+    fields[-1] = repr(float(fields[-1]) + 1e-8)  # the compensated command off by 1e-8 N m: beyond 1e-9
+    lines[cmd] = " ".join(fields)
     crc_index = next(k for k, line in enumerate(lines) if line.startswith("crc32 31323334"))
     lines[crc_index] = lines[crc_index][:-1] + ("0" if lines[crc_index][-1] != "0" else "1")
     bad = tmp_path / "bad.txt"
     bad.write_text("\n".join(lines) + "\n", encoding="ascii")
     run = subprocess.run([str(firmware_test_binary), str(bad)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 1
-    assert "2 failures" in run.stdout
+    assert "3 failures" in run.stdout
+
+
+def test_bridge_law_is_the_contract_law() -> None:
+    """The bridge's float64 law on the float32 table (what the C++ reference matches to 1e-9) is
+    the dynamics core's firmware_command on the same numbers."""
+    from device_bridge.table import COMPENSATION_FIELDS
+    from device_bridge.vectors import command_probes, vector_compensated_table
+    from refbike.dynamics.compensation import Compensation, firmware_command
+
+    table = vector_compensated_table()
+    block = dict(zip(COMPENSATION_FIELDS, map(float, table.compensation)))
+    comp = Compensation(**block)
+    for v, x, hand, limit in command_probes():
+        expected = firmware_command(table.speeds.astype(float), table.F.astype(float), table.G.astype(float), comp, x, v, hand, limit)
+        assert table.fork_torque(v, x, hand, limit) == pytest.approx(expected, abs=1e-12)

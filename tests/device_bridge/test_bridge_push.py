@@ -15,6 +15,7 @@ from device_bridge.messages import NackCode, Rollback, StatusReply, StatusReques
 from device_bridge.push import PushOutcome, PushProgress, connect, push_table, read_status, rollback
 from device_bridge.simbike import BikeServer, SimulatedFirmware
 from device_bridge.simbike.table_store import TableStore
+from device_bridge.table import GainTable
 from device_bridge.transport import SerialTransport
 
 
@@ -80,19 +81,44 @@ def test_corruption_inside_the_device_fails_verify_and_keeps_the_previous_table(
     assert firmware.store.active.table == good
 
 
-def test_schema_mismatch_is_refused_before_anything_is_staged(bike_server: BikeServer, rng, monkeypatch) -> None:
-    import device_bridge.push as push_module
-
+def test_schema_mismatch_is_refused_before_anything_is_staged(bike_server: BikeServer, rng) -> None:
     with _transport(bike_server) as transport:
-        monkeypatch.setattr(push_module, "TABLE_SCHEMA_ID", 2)
-        with pytest.raises(DeviceNack) as refused:
-            connect(transport)
-        assert refused.value.code == NackCode.SCHEMA_MISMATCH
-        result = push_table(transport, random_table(rng, 3), who="t")
-    assert result.outcome is PushOutcome.FAILED and result.error_type == "DeviceNack"
+        with pytest.raises(SchemaMismatch) as refused:
+            connect(transport, 3)  # a table layout no firmware knows
+        assert isinstance(refused.value.__cause__, DeviceNack) and refused.value.__cause__.code == NackCode.SCHEMA_MISMATCH
     assert bike_server.firmware.store.active is None and bike_server.firmware.store.transfer_id == 0
-    monkeypatch.undo()
-    assert issubclass(SchemaMismatch, Exception)
+
+
+def _compensated(rng) -> GainTable:
+    plain = random_table(rng, 5)
+    return GainTable.with_compensation(plain.speeds, plain.F, plain.G, fork_encoder_scale=0.82, motor_torque_gain=0.9,
+                                       coulomb_tau=0.2, coulomb_width=0.5)
+
+
+def test_compensated_table_is_pushed_whole(bike_server: BikeServer, rng) -> None:
+    table = _compensated(rng)
+    with _transport(bike_server) as transport:
+        result = push_table(transport, table, who="t")
+    assert result.ok, result.reason
+    active = bike_server.firmware.store.active.table
+    assert active == table and active.schema_id == 2
+    np.testing.assert_array_equal(active.compensation, table.compensation)
+
+
+def test_old_firmware_refuses_a_compensated_table_rather_than_ignoring_it(rng) -> None:
+    from device_bridge.messages import StageAck, StageBegin
+
+    firmware = SimulatedFirmware(None, seed=1, schemas=(1,))  # a firmware from before the compensation block
+    with BikeServer(firmware, "socket://127.0.0.1:0") as server, _transport(server) as transport:
+        result = push_table(transport, _compensated(rng), who="t")
+        assert result.outcome is PushOutcome.FAILED and result.error_type == "SchemaMismatch"
+        assert "compensation" in result.reason
+        assert firmware.store.active is None
+        image = _compensated(rng).to_image()  # even past HELLO its store will not take the image
+        with pytest.raises(DeviceNack) as refused:
+            transport.request(StageBegin(7, 5, len(image), crc32(image)), StageAck)
+        assert refused.value.code == NackCode.TOO_LARGE
+        assert push_table(transport, random_table(rng, 5), who="t").ok  # plain tables still run
 
 
 def test_request_to_a_silent_peer_times_out_after_the_retries() -> None:

@@ -75,3 +75,32 @@ def test_fork_torque_uses_feedback_and_the_hand_torque_gain() -> None:
     x = np.array([0.1, -0.2, 0.3, 0.4])
     # at 2 m/s: F = [3, 2, 1, 0], G[1] = 0.5
     assert table.fork_torque(2.0, x, 2.0) == pytest.approx(0.3 - 0.4 + 0.3 + 0.0 + 1.0)
+
+
+def test_compensated_image_round_trips_and_keeps_its_block() -> None:
+    from device_bridge.table import COMPENSATION_BYTES, ROW_BYTES, image_schema
+
+    doc = {"speeds": [1.0, 1.5, 2.0], "F_total": [[-0.35, 0.09, -0.28, 0.02]] * 3, "G": [[-0.0018, 1.0376]] * 3,
+           "compensation": {"fork_encoder_scale": 0.82, "speed_sensor": {"slope": 1.062, "offset": -0.12},
+                            "motor_torque_gain": 0.9, "steer_viscous_friction": 0.3,
+                            "steer_coulomb_friction": {"tau": 0.2, "width": 0.05}},
+           "source": {"design": "thesis reference"}}
+    table = GainTable.from_contract(doc)
+    image = table.to_image()
+    assert len(image) == 3 * ROW_BYTES + COMPENSATION_BYTES and image_schema(3, len(image)) == 2
+    back = GainTable.from_image(image)
+    assert back == table and back.schema_id == 2
+    np.testing.assert_array_equal(back.compensation, table.compensation)
+    plain = GainTable.from_contract({k: doc[k] for k in ("speeds", "F_total", "G")})
+    assert plain.schema_id == 1 and plain.content_hash != table.content_hash
+    # the law divides by the motor factor and the sensor scales
+    x = np.array([0.0, 0.082, 0.0, 0.0])  # measured fork angle 0.082 rad = 0.1 rad true
+    assert table.fork_torque(1.0 * 1.062 - 0.12, x, 0.0) == pytest.approx(0.09 * 0.1 / 0.9, rel=1e-6)
+
+
+@pytest.mark.parametrize("block, needle", [({"motor_torque_gain": 0.0}, "motor_torque_gain"), ({"gremlin": 1}, "gremlin"),
+                                           ({"steer_coulomb_friction": {"tau": 0.2}}, "steer_coulomb_friction")])
+def test_bad_compensation_blocks_are_refused(block, needle) -> None:
+    doc = {"speeds": [1.0, 2.0], "F_total": [[0.0] * 4] * 2, "G": [[0.0, 1.0]] * 2, "compensation": block}
+    with pytest.raises(TableError, match=needle):
+        GainTable.from_contract(doc)

@@ -103,7 +103,8 @@ static void run_vectors(const char* path) {
   std::string text;
   PushState st;
   FrameDecoder decoder;
-  int line = 0, counts[8] = {0};
+  int line = 0, counts[10] = {0};
+  TableStore comp_store;  // the compensated (schema 2) table of the ctable vector
   while (std::getline(in, text)) {
     ++line;
     if (text.empty() || text[0] == '#') continue;
@@ -183,12 +184,38 @@ static void run_vectors(const char* path) {
         CHECK(close_to(t, v[6]), "line %d torque %g != %g", line, t, v[6]);
         ++counts[7];
       }
+    } else if (kind == "ctable") {
+      std::string crc_hex, image_hex;
+      unsigned n_rows = 0;
+      fields >> n_rows >> crc_hex >> image_hex;
+      const uint32_t crc = uint32_t(std::stoul(crc_hex, nullptr, 16));
+      const Bytes image = from_hex(image_hex);
+      uint32_t held = 0, computed = 0, active_crc = 0;
+      bool verified = false;
+      CHECK(image.size() == n_rows * kRowBytes + kCompensationBytes, "line %d: schema-2 length", line);
+      CHECK(comp_store.begin(9, uint16_t(n_rows), uint32_t(image.size()), crc) == kOk, "line %d: begin", line);
+      CHECK(comp_store.write(9, 0, image.data(), image.size(), &held) == kOk, "line %d: write", line);
+      CHECK(comp_store.verify(9, &held, &computed, &verified) == kOk && verified, "line %d: verify", line);
+      CHECK(comp_store.activate(9, crc, &active_crc) == kOk && active_crc == crc, "line %d: activate", line);
+      CHECK(comp_store.active() && comp_store.active()->compensated, "line %d: block not recognised", line);
+      ++counts[8];
+    } else if (kind == "command") {
+      std::vector<double> v;
+      double x;
+      while (fields >> x) v.push_back(x);
+      const GainSlot* active = comp_store.active();
+      CHECK(active != nullptr && v.size() == 8, "line %d", line);
+      if (!active || v.size() != 8) continue;
+      const double state[4] = {v[1], v[2], v[3], v[4]};
+      const double t = compensated_command(*active, v[0], state, v[5], v[6]);
+      CHECK(std::fabs(t - v[7]) <= 1e-9, "line %d command %.17g != %.17g", line, t, v[7]);
+      ++counts[9];
     } else {
       CHECK(false, "line %d: unknown vector kind %s", line, kind.c_str());
     }
   }
-  const char* names[8] = {"crc32", "cobs", "frame", "reject", "table", "push", "interp", "torque"};
-  for (int k = 0; k < 8; ++k) {
+  const char* names[10] = {"crc32", "cobs", "frame", "reject", "table", "push", "interp", "torque", "ctable", "command"};
+  for (int k = 0; k < 10; ++k) {
     CHECK(counts[k] > 0, "no %s vectors in %s", names[k], path);
     std::printf("%s vectors: %d\n", names[k], counts[k]);
   }
@@ -262,6 +289,24 @@ static void run_store_rules() {
   CHECK(low.F[0] == slot->value(0, 1) && high.F[0] == slot->value(2, 1), "clamping");
 }
 
+// A compensation block outside its bounds (a motor factor of 0 would divide by zero) is refused
+// by content, like a table whose speeds decrease; the active table stays.
+static void run_compensation_rules() {
+  TableStore store;
+  Bytes image = make_image(4, 1.0f);
+  const float block[kCompensationFloats] = {0.82f, 1.0f, 1.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.05f};  // motor factor 0
+  const uint8_t* raw = reinterpret_cast<const uint8_t*>(block);
+  image.insert(image.end(), raw, raw + kCompensationBytes);
+  uint32_t held = 0, computed = 0, active_crc = 0;
+  bool verified = true;
+  const uint32_t crc = crc32(image.data(), image.size());
+  CHECK(store.begin(3, 4, uint32_t(image.size()), crc) == kOk, "schema-2 begin");
+  CHECK(store.write(3, 0, image.data(), image.size(), &held) == kOk, "schema-2 write");
+  CHECK(store.verify(3, &held, &computed, &verified) == kOk && !verified, "out-of-bounds block verified");
+  CHECK(store.activate(3, crc, &active_crc) == kNotVerified && store.active() == nullptr, "out-of-bounds block activated");
+  CHECK(store.begin(4, 4, uint32_t(4 * kRowBytes + 5), crc) == kTooLarge, "odd image length accepted");
+}
+
 int main(int argc, char** argv) {
   if (argc != 2) {
     std::fprintf(stderr, "usage: %s VECTORS.txt\n", argv[0]);
@@ -269,6 +314,7 @@ int main(int argc, char** argv) {
   }
   run_vectors(argv[1]);
   run_store_rules();
+  run_compensation_rules();
   std::printf("%d checks, %d failures\n", g_checks, g_failures);
   return g_failures == 0 ? 0 : 1;
 }

@@ -13,4 +13,12 @@ struct Gains {
 Gains gains_at(const GainSlot& table, float measured_speed);
 float fork_torque(const GainSlot& table, float measured_speed, const float state[4], float hand_torque);
 
+// The firmware law of contract section 5 in double precision (the table's float32 values
+// promoted): measured = [phi, delta, phidot, deltadot] with deltadot the backward difference of
+// delta; the compensation block of a schema-2 table inverts the sensors, the speed sensor and the
+// motor and adds c deltadot_c + tau tanh(deltadot_c / width); clipped to +/- motor_limit (N m).
+// A schema-1 table gives F(v) . x + G(v)[1] T_hand.
+double compensated_command(const GainSlot& table, double measured_speed, const double measured[4], double hand_torque,
+                           double motor_limit);
+
 }  // namespace refbike

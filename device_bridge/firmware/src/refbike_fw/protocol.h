@@ -6,7 +6,8 @@
 namespace refbike {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint16_t kTableSchemaId = 1;  // rows of 7 float32: speed, f1..f4, g1, g2
+constexpr uint16_t kTableSchemaId = 1;        // rows of 7 float32: speed, f1..f4, g1, g2
+constexpr uint16_t kCompensatedSchemaId = 2;  // those rows, then the 8-float compensation block
 constexpr size_t kChunkDataMax = 240;
 
 enum MessageType : uint8_t {

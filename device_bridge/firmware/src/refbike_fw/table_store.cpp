@@ -13,8 +13,25 @@ float GainSlot::value(size_t row, size_t column) const {
   return v;
 }
 
-bool validate_table_image(const uint8_t* image, size_t n_rows) {
+float GainSlot::compensation(size_t k) const {
+  float v;
+  memcpy(&v, image + n_rows * kRowBytes + 4 * k, sizeof v);
+  return v;
+}
+
+// Accepted range of each compensation entry (device_bridge/table.py COMPENSATION_BOUNDS).
+static const float kCompensationBounds[kCompensationFloats][2] = {
+    {0.2f, 5.0f}, {0.2f, 5.0f}, {0.5f, 2.0f}, {-2.0f, 2.0f}, {0.1f, 3.0f}, {-2.0f, 5.0f}, {0.0f, 2.0f}, {1e-3f, 10.0f}};
+
+bool validate_table_image(const uint8_t* image, size_t n_rows, bool compensated) {
   if (n_rows < 1 || n_rows > kMaxRows) return false;
+  if (compensated) {
+    for (size_t k = 0; k < kCompensationFloats; ++k) {
+      float v;
+      memcpy(&v, image + n_rows * kRowBytes + 4 * k, sizeof v);
+      if (!isfinite(v) || v < kCompensationBounds[k][0] || v > kCompensationBounds[k][1]) return false;
+    }
+  }
   float previous_speed = 0.0f;
   for (size_t row = 0; row < n_rows; ++row) {
     for (size_t column = 0; column < kRowFloats; ++column) {
@@ -33,7 +50,7 @@ bool validate_table_image(const uint8_t* image, size_t n_rows) {
 TableStore::TableStore()
     : active_(kNone), previous_(kNone), staging_(0), state_(StagingState::kEmpty), transfer_id_(0),
       n_rows_(0), total_bytes_(0), declared_crc_(0), received_(0), last_activated_transfer_(0) {
-  for (auto& slot : slots_) { slot.n_rows = 0; slot.crc = 0; }
+  for (auto& slot : slots_) { slot.n_rows = 0; slot.crc = 0; slot.compensated = false; }
 }
 
 const GainSlot* TableStore::active() const {
@@ -46,7 +63,10 @@ const GainSlot* TableStore::previous() const {
 }
 
 NackCode TableStore::begin(uint16_t transfer_id, uint16_t n_rows, uint32_t total_bytes, uint32_t image_crc) {
-  if (n_rows < 1 || n_rows > kMaxRows || total_bytes != uint32_t(n_rows) * kRowBytes) return kTooLarge;
+  const uint32_t rows_bytes = uint32_t(n_rows) * kRowBytes;
+  if (n_rows < 1 || n_rows > kMaxRows || (total_bytes != rows_bytes && total_bytes != rows_bytes + kCompensationBytes)) {
+    return kTooLarge;
+  }
   state_ = StagingState::kReceiving;
   transfer_id_ = transfer_id;
   n_rows_ = n_rows;
@@ -80,7 +100,8 @@ NackCode TableStore::verify(uint16_t transfer_id, uint32_t* held, uint32_t* comp
   const GainSlot& slot = slots_[staging_];
   *held = received_;
   *computed_crc = crc32(slot.image, received_);
-  if (received_ == total_bytes_ && *computed_crc == declared_crc_ && validate_table_image(slot.image, n_rows_)) {
+  const bool compensated = total_bytes_ != uint32_t(n_rows_) * kRowBytes;
+  if (received_ == total_bytes_ && *computed_crc == declared_crc_ && validate_table_image(slot.image, n_rows_, compensated)) {
     state_ = StagingState::kVerified;
   }
   *verified = state_ == StagingState::kVerified;
@@ -101,6 +122,7 @@ NackCode TableStore::activate(uint16_t transfer_id, uint32_t image_crc, uint32_t
   GainSlot& slot = slots_[staging_];
   slot.n_rows = n_rows_;
   slot.crc = declared_crc_;
+  slot.compensated = total_bytes_ != uint32_t(n_rows_) * kRowBytes;
   const uint8_t old_active = active_;
   active_ = staging_;  // the atomic swap: a single byte store
   previous_ = old_active;

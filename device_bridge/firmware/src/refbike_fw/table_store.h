@@ -18,12 +18,20 @@ namespace refbike {
 constexpr size_t kRowFloats = 7;
 constexpr size_t kRowBytes = 4 * kRowFloats;
 constexpr size_t kMaxRows = 256;
+// Schema 2 appends the compensation block (contract section 5) after the rows: 8 float32 in the
+// order fork_encoder_scale, lean_rate_gyro_scale, speed_slope, speed_offset, motor_torque_gain,
+// steer_viscous_friction, coulomb_tau, coulomb_width. The image length tells the layouts apart
+// (n * 28 or n * 28 + 32 bytes).
+constexpr size_t kCompensationFloats = 8;
+constexpr size_t kCompensationBytes = 4 * kCompensationFloats;
 
 struct GainSlot {
-  uint8_t image[kMaxRows * kRowBytes];  // rows of 7 little-endian float32
+  uint8_t image[kMaxRows * kRowBytes + kCompensationBytes];  // rows of 7 little-endian float32 (+ block)
   uint16_t n_rows;
   uint32_t crc;
+  bool compensated;                              // the image carries the compensation block
   float value(size_t row, size_t column) const;  // column 0 speed, 1..4 F, 5..6 G
+  float compensation(size_t k) const;            // block entry k (only if compensated)
 };
 
 enum class StagingState : uint8_t { kEmpty = 0, kReceiving = 1, kComplete = 2, kVerified = 3 };
@@ -61,7 +69,8 @@ class TableStore {
   NackCode check_transfer(uint16_t transfer_id) const;
 };
 
-// True if `image` holds `n_rows` rows of finite floats with strictly increasing speeds.
-bool validate_table_image(const uint8_t* image, size_t n_rows);
+// True if `image` holds `n_rows` rows of finite floats with strictly increasing speeds (and, when
+// `compensated`, a compensation block whose entries are finite and within their bounds).
+bool validate_table_image(const uint8_t* image, size_t n_rows, bool compensated = false);
 
 }  // namespace refbike
