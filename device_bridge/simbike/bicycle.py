@@ -119,7 +119,7 @@ class SimulatedBicycle:
 
         self.perturbation: Any = None
         if effects:  # the diagnosis's own effect library, so the concealed truth means what a diagnosis reports
-            from refbike.diagnosis.effects import perturbation
+            from refbike.diagnosis.perturbation import perturbation
 
             self.perturbation = perturbation(list(effects))
         p = self.perturbation
@@ -165,7 +165,7 @@ class SimulatedBicycle:
                 A, B = self._state_space(self.params, [key])
                 A, B = A[0], np.asarray(B).reshape(4, 2)
             else:
-                from refbike.diagnosis.effects import plant_state_space
+                from refbike.diagnosis.perturbation import plant_state_space
 
                 A, B = plant_state_space(self.params, self.perturbation, key)
             n, m = A.shape[0], B.shape[1]

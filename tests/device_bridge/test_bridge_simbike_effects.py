@@ -34,15 +34,15 @@ def test_bad_effects_are_named(text: str, needle: str) -> None:
 
 
 def test_bike_with_effects_is_the_diagnosis_simulator() -> None:
-    from refbike.diagnosis.effects import perturbation
+    from refbike.diagnosis.perturbation import perturbation
     from refbike.diagnosis.simulate import QUIET, simulate
-    from refbike.dynamics.controllers import SilController, SilOnly
+    from refbike.dynamics.controllers import THESIS_SIL, SilOnly
 
     effects = parse_effects(EFFECTS)
     bike = SimulatedBicycle(speed=3.0, effects=effects)
     bike.impulse(40.0, 0.095)  # loops 0-9, as the simulator's pulse over [0, 0.1)
     rows = np.array([bike.step(ControllerMode.SIL, None) for _ in range(300)])
-    rec = simulate(bike.params, SilOnly(SilController()), 3.0, 3.0, perturbation=perturbation(effects),
+    rec = simulate(bike.params, SilOnly(THESIS_SIL), 3.0, 3.0, perturbation=perturbation(effects),
                    lean_torque=lambda t: np.where(t < 0.1, 40.0, 0.0), noise=QUIET, fork_rate_source="backward_difference")
     assert np.abs(rows[:, 3]).max() > 0.1
     np.testing.assert_allclose(rows[:, 3], rec["lean_rate"], atol=2e-5)  # the simulator logs 5 decimals

@@ -162,14 +162,16 @@ def diagnosed_model(report: Mapping[str, Any], entry: int = 0) -> DiagnosedModel
     effects, intervals, scope = [], [], "all"
     for k, e in enumerate(best.get("effects", [])):
         try:
-            effect = make_effect(e["effect"], e["parameters"])
+            name = e["effect"]
+            kw = {"scope": str(e.get("scope", "all"))} if name == "motor_torque_gain" else {}
+            effect = make_effect(name, e["parameters"], **kw)
         except (KeyError, TypeError) as exc:
             raise ValueError(f"report: ranking[{entry}].effects[{k}] lacks {exc}") from None
         effects.append(effect)
         ci = {key: (float(v[0]), float(v[1])) for key, v in (e.get("ci95") or {}).items()}
         intervals.append(ci)
-        if e["effect"] == "motor_torque_gain":
-            scope = str(e.get("scope", "all"))
+        if name == "motor_torque_gain":
+            scope = kw["scope"]
     return DiagnosedModel(tuple(effects), tuple(intervals), scope, best.get("label", ""))
 
 
