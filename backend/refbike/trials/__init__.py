@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any
 
 _HOME = {
     "TrialsError": "errors", "RecordingError": "errors", "ManifestError": "errors", "FitRefused": "errors",
-    "Recording": "recording", "TrialMetadata": "recording", "read_recording": "reader",
+    "Recording": "recording", "RecordingSummary": "recording", "TrialMetadata": "recording",
+    "read_recording": "reader", "scan_recording": "reader",
     "Experiment": "manifest", "Trial": "manifest", "SilGains": "manifest", "MatchingSpec": "manifest",
     "load_experiment": "manifest", "load_windows": "manifest",
     "Window": "windows", "override_window": "windows", "detect_impulses": "segmentation",
@@ -32,8 +33,8 @@ if TYPE_CHECKING:
     from .errors import FitRefused, ManifestError, RecordingError, TrialsError
     from .frequency_response import ResponsePoint, fft_response, identify_frequency, sine_fit_response
     from .manifest import Experiment, MatchingSpec, SilGains, Trial, load_experiment, load_windows
-    from .reader import read_recording
-    from .recording import Recording, TrialMetadata
+    from .reader import read_recording, scan_recording
+    from .recording import Recording, RecordingSummary, TrialMetadata
     from .segmentation import detect_impulses, detect_sine_segments, segment_recording
     from .weave_fit import WeaveFit, fit_weave
     from .windows import Window, override_window

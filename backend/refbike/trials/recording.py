@@ -17,6 +17,7 @@ __all__ = [
     "PLAUSIBLE_RANGE",
     "TrialMetadata",
     "Recording",
+    "RecordingSummary",
 ]
 
 #: The 13 columns of the current Teensy log, in file order (SI units, radians).
@@ -200,4 +201,32 @@ class Recording:
 
     def with_metadata(self, metadata: TrialMetadata) -> "Recording":
         """Copy with other metadata (arrays are shared, they are read-only)."""
+        return replace(self, metadata=metadata)
+
+
+@dataclass(frozen=True)
+class RecordingSummary:
+    """What a checked recording holds, without its samples (from a bounded-memory scan).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Column names in file order (as :attr:`Recording.names`: without ``time_s``).
+    n_rows : int
+        Number of samples.
+    sample_rate_hz : float
+        Nominal sample rate, Hz.
+    metadata : TrialMetadata
+    name : str
+        File name or label.
+    """
+
+    names: tuple[str, ...]
+    n_rows: int
+    sample_rate_hz: float
+    metadata: TrialMetadata = field(default_factory=TrialMetadata)
+    name: str = ""
+
+    def with_metadata(self, metadata: TrialMetadata) -> "RecordingSummary":
+        """Copy with other metadata."""
         return replace(self, metadata=metadata)

@@ -6,9 +6,12 @@ comma separated, 5 decimals, no time column. Two layouts exist: the current 13 c
 accelerations. The first field (``sil_command``) may be empty in rows logged before the SIL
 controller ran; it then reads as 0.0.
 
-Files are read in chunks of whole lines, so memory stays near the size of the final arrays.
-A bad file raises :class:`~refbike.trials.errors.RecordingError` naming the line and column and
-returns nothing: arrays are only assembled after the last line passed every check.
+Files are read in blocks of whole lines, each parsed by pyarrow's CSV reader (the exact
+line-by-line parser takes over for a block pyarrow refuses, to name the fault), so memory stays
+near the size of the final arrays; :func:`scan_teensy_log` checks a file of any size in memory
+bounded by the block size. A bad file raises :class:`~refbike.trials.errors.RecordingError`
+naming the line and column and returns nothing: arrays are only assembled after the last line
+passed every check.
 """
 
 from __future__ import annotations
@@ -21,14 +24,16 @@ from typing import BinaryIO, Iterator, Sequence
 
 import numpy as np
 
-from ._numeric_block import check_ranges, parse_block
+from ._arrow_block import parse_checked_block
 from .errors import RecordingError
-from .recording import TEENSY_COLUMNS, TEENSY_COLUMNS_11, Recording, TrialMetadata
+from .recording import TEENSY_COLUMNS, TEENSY_COLUMNS_11, Recording, RecordingSummary, TrialMetadata
 
-__all__ = ["read_teensy_log", "parse_teensy_header", "parse_teensy_row", "iter_line_blocks", "DEFAULT_SAMPLE_RATE_HZ"]
+__all__ = ["read_teensy_log", "scan_teensy_log", "parse_teensy_header", "parse_teensy_row", "iter_line_blocks", "DEFAULT_SAMPLE_RATE_HZ",
+           "CHUNK_BYTES"]
 
 DEFAULT_SAMPLE_RATE_HZ = 100.0
-_CHUNK_BYTES = 4 << 20
+CHUNK_BYTES = 4 << 20
+"""Read size of the block parser, bytes."""
 _MAX_HEADER_BYTES = 4096
 
 
@@ -79,10 +84,9 @@ def parse_teensy_row(line: str) -> tuple[float, ...] | None:
     return values if all(math.isfinite(v) for v in values) else None
 
 
-def iter_line_blocks(stream: BinaryIO, chunk_bytes: int = _CHUNK_BYTES) -> Iterator[tuple[bytes, int]]:
-    """Yield ``(block, n_lines_before)`` of whole lines read from ``stream`` in chunks."""
+def iter_line_blocks(stream: BinaryIO, chunk_bytes: int = CHUNK_BYTES) -> Iterator[bytes]:
+    """Yield blocks of whole lines read from ``stream`` in chunks (the last may lack its newline)."""
     carry = b""
-    lines_before = 0
     while True:
         chunk = stream.read(chunk_bytes)
         if not chunk:
@@ -93,10 +97,9 @@ def iter_line_blocks(stream: BinaryIO, chunk_bytes: int = _CHUNK_BYTES) -> Itera
             carry = data
             continue
         block, carry = data[: cut + 1], data[cut + 1:]
-        yield block, lines_before
-        lines_before += block.count(b"\n")
+        yield block
     if carry:
-        yield carry, lines_before
+        yield carry
 
 
 def _open(source: str | os.PathLike[str] | bytes | BinaryIO) -> tuple[BinaryIO, str, bool]:
@@ -111,22 +114,56 @@ def _open(source: str | os.PathLike[str] | bytes | BinaryIO) -> tuple[BinaryIO, 
     return source, getattr(source, "name", "<stream>"), False
 
 
+def iter_checked_blocks(stream: BinaryIO, names: Sequence[str], first_line: int, source: str, *,
+                        allow_empty_first: bool, chunk_bytes: int = CHUNK_BYTES
+                        ) -> Iterator[tuple[int, list[np.ndarray]]]:
+    """Yield ``(line, columns)`` per block of the numeric body: the block's first line number and
+    one checked array per column. Memory stays near two blocks whatever the file size."""
+    line = first_line
+    for block in iter_line_blocks(stream, chunk_bytes):
+        columns, newlines = parse_checked_block(block, line, names, allow_empty_first=allow_empty_first,
+                                                source=source)
+        yield line, columns
+        line += newlines
+
+
 def read_columns(stream: BinaryIO, names: Sequence[str], first_line: int, source: str, *,
-                 allow_empty_first: bool, chunk_bytes: int = _CHUNK_BYTES) -> np.ndarray:
-    """Read the numeric body after the header; shape (n_rows, len(names)). All-or-nothing."""
-    parts: list[np.ndarray] = []
-    for block, before in iter_line_blocks(stream, chunk_bytes):
-        values = parse_block(block, first_line + before, names, allow_empty_first=allow_empty_first, source=source)
-        check_ranges(values, names, first_line + before, source)
-        parts.append(values)
-    if not parts or sum(p.shape[0] for p in parts) == 0:
+                 allow_empty_first: bool, chunk_bytes: int = CHUNK_BYTES) -> list[np.ndarray]:
+    """Read the numeric body after the header: one array per column. All-or-nothing."""
+    parts: list[list[np.ndarray]] = [[] for _ in names]
+    for _, columns in iter_checked_blocks(stream, names, first_line, source, allow_empty_first=allow_empty_first,
+                                          chunk_bytes=chunk_bytes):
+        for part, column in zip(parts, columns):
+            part.append(column)
+    if not parts[0] or sum(p.shape[0] for p in parts[0]) == 0:
         raise RecordingError(source, "no data rows after the header (empty or truncated file)", first_line)
-    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+    return [p[0] if len(p) == 1 else np.concatenate(p) for p in parts]
+
+
+def count_rows(stream: BinaryIO, names: Sequence[str], first_line: int, source: str, *, allow_empty_first: bool,
+               chunk_bytes: int = CHUNK_BYTES) -> int:
+    """Check the numeric body as :func:`read_columns` does and return its row count, keeping no rows."""
+    rows = 0
+    for _, columns in iter_checked_blocks(stream, names, first_line, source, allow_empty_first=allow_empty_first,
+                                          chunk_bytes=chunk_bytes):
+        rows += columns[0].shape[0]
+    if rows == 0:
+        raise RecordingError(source, "no data rows after the header (empty or truncated file)", first_line)
+    return rows
+
+
+def _read_header(stream: BinaryIO, name: str) -> tuple[str, ...]:
+    header = stream.readline(_MAX_HEADER_BYTES)
+    if not header:
+        raise RecordingError(name, "empty file")
+    if not header.endswith(b"\n") and len(header) >= _MAX_HEADER_BYTES:
+        raise RecordingError(name, "first line is not a Teensy header (too long or binary)", 1)
+    return parse_teensy_header(header, name)
 
 
 def read_teensy_log(source: str | os.PathLike[str] | bytes | BinaryIO, *,
                     sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, metadata: TrialMetadata | None = None,
-                    chunk_bytes: int = _CHUNK_BYTES) -> Recording:
+                    chunk_bytes: int = CHUNK_BYTES) -> Recording:
     """Read a Teensy log.
 
     Parameters
@@ -153,16 +190,36 @@ def read_teensy_log(source: str | os.PathLike[str] | bytes | BinaryIO, *,
     """
     stream, name, owned = _open(source)
     try:
-        header = stream.readline(_MAX_HEADER_BYTES)
-        if not header:
-            raise RecordingError(name, "empty file")
-        if not header.endswith(b"\n") and len(header) >= _MAX_HEADER_BYTES:
-            raise RecordingError(name, "first line is not a Teensy header (too long or binary)", 1)
-        names = parse_teensy_header(header, name)
+        names = _read_header(stream, name)
         values = read_columns(stream, names, 2, name, allow_empty_first=True, chunk_bytes=chunk_bytes)
     finally:
         if owned:
             stream.close()
-    columns = {n: values[:, i] for i, n in enumerate(names)}
-    return Recording(columns=columns, sample_rate_hz=float(sample_rate_hz), metadata=metadata or TrialMetadata(),
-                     name=Path(name).name)
+    return Recording(columns=dict(zip(names, values)), sample_rate_hz=float(sample_rate_hz),
+                     metadata=metadata or TrialMetadata(), name=Path(name).name)
+
+
+def scan_teensy_log(source: str | os.PathLike[str] | bytes | BinaryIO, *,
+                    sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, metadata: TrialMetadata | None = None,
+                    chunk_bytes: int = CHUNK_BYTES) -> RecordingSummary:
+    """Check a Teensy log exactly as :func:`read_teensy_log` does, in memory bounded by ``chunk_bytes``.
+
+    Returns
+    -------
+    RecordingSummary
+        Columns, row count, rate and metadata; no sample is kept.
+
+    Raises
+    ------
+    RecordingError
+        As :func:`read_teensy_log`, with the same message.
+    """
+    stream, name, owned = _open(source)
+    try:
+        names = _read_header(stream, name)
+        rows = count_rows(stream, names, 2, name, allow_empty_first=True, chunk_bytes=chunk_bytes)
+    finally:
+        if owned:
+            stream.close()
+    return RecordingSummary(names=names, n_rows=rows, sample_rate_hz=float(sample_rate_hz),
+                            metadata=metadata or TrialMetadata(), name=Path(name).name)
