@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 from refbike.service.errors import Conflict, Invalid, NotFound
 from refbike.store.models import Trial
 from refbike.trials.errors import RecordingError
-from refbike.trials.reader import read_recording
+from refbike.trials.reader import read_recording, scan_recording
 from refbike.trials.recording import Recording, TrialMetadata
 
 __all__ = ["get_trial", "parse_trial", "store_trial", "read_trial", "existing_trial_id"]
@@ -34,6 +34,9 @@ def parse_trial(content: bytes, filename: str, kind: str | None, controller: str
                 frequency_hz: float | None) -> dict[str, Any]:
     """Parsed metadata of a recording (``meta`` of the trial row).
 
+    The file is checked as fully as when it is read, in bounded memory (no samples are kept).
+    Seconds of work for a large file: call it from a worker thread, not the event loop.
+
     Raises
     ------
     Invalid
@@ -45,7 +48,7 @@ def parse_trial(content: bytes, filename: str, kind: str | None, controller: str
     except ValueError as exc:
         raise Invalid(str(exc), str(exc).split(":", 1)[0], "Invalid trial metadata") from None
     try:
-        rec = read_recording(content, metadata=form, name=filename)
+        rec = scan_recording(content, metadata=form, name=filename)
     except RecordingError as exc:
         where = "file" if exc.line is None else f"file:line {exc.line}" + (f", column {exc.column}" if exc.column else "")
         raise Invalid(str(exc), where, "Recording refused") from None

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, File, Form, Request, UploadFile
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from sqlalchemy import select
 
@@ -42,8 +43,8 @@ async def upload_trial(
     if not content:
         raise Problem(422, "Recording refused", "the file is empty", "file")
     filename = (file.filename or "upload.log").replace("\\", "/").rsplit("/", 1)[-1][:500]
-    row = store_trial(db, content, filename, user.id, kind=kind, controller=controller, speed_mps=speed_mps,
-                      frequency_hz=frequency_hz)
+    row = await run_in_threadpool(store_trial, db, content, filename, user.id, kind=kind, controller=controller,
+                                  speed_mps=speed_mps, frequency_hz=frequency_hz)  # parsing takes seconds: off the loop
     return trial_out(row)
 
 
