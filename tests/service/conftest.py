@@ -1,6 +1,7 @@
 """Fixtures of the service tests: every database-backed test runs on SQLite and on PostgreSQL.
 
-See ``svc_support.py`` for how PostgreSQL tests are isolated (a schema per test, dropped after).
+``svc_support.py`` says how each test gets its database (a savepoint rolled back per test, a world
+seeded once per module, or a database of its own).
 """
 
-from svc_support import db_url, env, migrated_url  # noqa: F401  (fixtures)
+from svc_support import database, db_connection, db_url, env, migrated_url, world  # noqa: F401  (fixtures)

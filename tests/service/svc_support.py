@@ -1,32 +1,56 @@
-"""Support of the service tests (imported by conftest.py and the tests): every database-backed test runs on SQLite and on PostgreSQL.
+"""Support of the service tests (imported by conftest.py and the tests).
 
-PostgreSQL isolation: each test gets its own schema (``search_path`` set through the URL's
-``options``), dropped afterwards, so nothing is left in the shared database. The PostgreSQL cases
-skip, with the reason, only when the server cannot be reached.
+Every database-backed test runs on SQLite and on PostgreSQL (the ``sqlite`` / ``postgresql``
+parameter of the fixtures). The PostgreSQL cases skip, with the reason, only when the server
+cannot be reached; each PostgreSQL database is a schema of its own in ``TEST_DATABASE_URL``
+(``search_path`` set through the URL's ``options``), dropped afterwards.
+
+How a test gets its database:
+
+- ``env`` (most tests): one database per backend is migrated once per session (per xdist worker),
+  with one account and token per role committed. Each test module opens one connection and an
+  outer transaction on it; each test runs in a savepoint of that transaction, rolled back after
+  the test. The app's sessions join it (``join_transaction_mode="create_savepoint"``), so a commit
+  of the app releases a savepoint and a rollback of the app returns to one: nothing a test writes
+  reaches another test, and no test pays for a migration.
+- ``world``: one of each resource, seeded once per module inside the module's outer transaction
+  (outside the tests' savepoints), so every test of the module sees it and none can change it for
+  the others.
+- ``own_database`` marker: the test gets a freshly migrated database of its own and a normal app
+  on it, for tests whose commits must be seen by other threads or processes (job workers running
+  beside requests, concurrent writers).
+- ``db_url`` / ``migrated_url``: an empty / freshly migrated database for tests of the migrations
+  and the command line.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import Connection, Engine, event
+from sqlalchemy.orm import Session, sessionmaker
 
-from refbike.service.demo_data import THESIS_PLANT
 from refbike.service import auth
 from refbike.service.app import create_app
 from refbike.service.db import make_engine, make_sessionmaker
+from refbike.service.demo_data import THESIS_PLANT
+from refbike.service.deps import get_db
 from refbike.service.migrate import upgrade
 from refbike.service.settings import Settings
 from refbike.store.models import ROLES
 
 PG_URL = os.environ.get("TEST_DATABASE_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 PASSWORDS = {role: f"{role}-password-123" for role in ROLES}
+BACKENDS = ["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)]
 
 _pg_state: dict[str, str | None] = {}
 
@@ -57,11 +81,11 @@ def _pg_exec(sql: str) -> None:
         engine.dispose()
 
 
-@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
-def db_url(request: pytest.FixtureRequest, tmp_path) -> Iterator[str]:
-    """An empty database (no tables) of either kind."""
-    if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path / 'refbike-test.db'}"
+@contextlib.contextmanager
+def empty_database(kind: str, folder: Path) -> Iterator[str]:
+    """The URL of a new empty database of ``kind`` (a file in ``folder``, or a PostgreSQL schema dropped after)."""
+    if kind == "sqlite":
+        yield f"sqlite:///{folder / f'refbike-{uuid.uuid4().hex[:8]}.db'}"
         return
     reason = pg_unreachable_reason()
     if reason:
@@ -73,6 +97,13 @@ def db_url(request: pytest.FixtureRequest, tmp_path) -> Iterator[str]:
         yield f"{PG_URL}{sep}options={quote(f'-csearch_path={schema}')}"
     finally:
         _pg_exec(f'DROP SCHEMA "{schema}" CASCADE')
+
+
+@pytest.fixture(params=BACKENDS)
+def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    """An empty database (no tables) of either kind."""
+    with empty_database(request.param, tmp_path) as url:
+        yield url
 
 
 @pytest.fixture
@@ -103,27 +134,137 @@ class Env:
     def h(self, role: str | None) -> dict[str, str]:
         return {"Authorization": f"Bearer {self.tokens[role]}"} if role else {}
 
-    def sessions(self):
+    def sessions(self) -> sessionmaker[Session]:
         return self.client.app.state.sessionmaker
 
 
+def add_accounts(db: Session, settings: Settings) -> tuple[dict[str, str], dict[str, int]]:
+    """One user (password ``PASSWORDS[role]``) and one bearer token per role: ``(tokens, user ids)``."""
+    tokens, user_ids = {}, {}
+    for role in ROLES:
+        user = auth.create_user(db, settings, role, PASSWORDS[role], role)
+        tokens[role], _ = auth.create_api_token(db, user, "tests", None)
+        user_ids[role] = user.id
+    return tokens, user_ids
+
+
 def make_env(url: str, **overrides) -> Iterator[Env]:
+    """An app on the migrated database ``url`` with its own accounts, committed for real."""
     settings = test_settings(url, **overrides)
     app = create_app(settings)
     with TestClient(app) as client:
-        env = Env(client, settings)
         with app.state.sessionmaker() as db:
-            for role in ROLES:
-                user = auth.create_user(db, settings, role, PASSWORDS[role], role)
-                token, _ = auth.create_api_token(db, user, "tests", None)
-                env.tokens[role], env.user_ids[role] = token, user.id
+            tokens, user_ids = add_accounts(db, settings)
             db.commit()
-        yield env
+        yield Env(client, settings, tokens, user_ids)
+
+
+@dataclass
+class Database:
+    """A database migrated once per session, its accounts committed; ``engine`` can nest savepoints."""
+
+    kind: str
+    url: str
+    engine: Engine
+    tokens: dict[str, str]
+    user_ids: dict[str, int]
+
+
+def _savepoint_engine(url: str) -> Engine:
+    """The app's engine for ``url``; on SQLite, the driver's own transaction handling is switched off.
+
+    pysqlite opens transactions itself and knows nothing of SAVEPOINT; SQLAlchemy's recipe lets it
+    emit BEGIN instead, so that savepoints nest as on PostgreSQL.
+    """
+    engine = make_engine(url)
+    if engine.dialect.name == "sqlite":
+        @event.listens_for(engine, "connect")
+        def _no_driver_transactions(dbapi_conn, _record) -> None:
+            dbapi_conn.isolation_level = None
+
+        @event.listens_for(engine, "begin")
+        def _begin(conn: Connection) -> None:
+            conn.exec_driver_sql("BEGIN")
+    return engine
+
+
+@pytest.fixture(scope="session", params=BACKENDS)
+def database(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Database]:
+    """One migrated database of each kind for the whole session (each xdist worker has its own)."""
+    with empty_database(request.param, tmp_path_factory.mktemp("db")) as url:
+        upgrade(url)
+        settings = test_settings(url)
+        engine = _savepoint_engine(url)
+        try:
+            with make_sessionmaker(engine)() as db:
+                tokens, user_ids = add_accounts(db, settings)
+                db.commit()
+            yield Database(request.param, url, engine, tokens, user_ids)
+        finally:
+            engine.dispose()
+
+
+@pytest.fixture(scope="module")
+def db_connection(database: Database) -> Iterator[Connection]:
+    """One connection per test module, in a transaction rolled back after the module."""
+    with database.engine.connect() as conn:
+        outer = conn.begin()
+        try:
+            yield conn
+        finally:
+            if outer.is_active:
+                outer.rollback()
+
+
+@contextlib.contextmanager
+def joined_env(database: Database, conn: Connection, **overrides) -> Iterator[Env]:
+    """An app whose every session joins the transaction of ``conn`` through savepoints."""
+    settings = test_settings(database.url, **overrides)
+    app = create_app(settings)
+    sessions = sessionmaker(bind=conn, join_transaction_mode="create_savepoint", expire_on_commit=False)
+    app.state.sessionmaker = sessions  # the job runner and the tests open theirs from here
+
+    async def joined_db() -> AsyncIterator[Session]:
+        session = sessions()
+        try:
+            yield session
+        except Exception:
+            session.rollback()
+            raise
+        finally:
+            session.close()
+
+    app.dependency_overrides[get_db] = joined_db
+    with TestClient(app) as client:
+        yield Env(client, settings, dict(database.tokens), dict(database.user_ids))
 
 
 @pytest.fixture
-def env(migrated_url: str) -> Iterator[Env]:
-    yield from make_env(migrated_url)
+def env(request: pytest.FixtureRequest, database: Database) -> Iterator[Env]:
+    """An app on a migrated database with one account per role; what the test writes is rolled back.
+
+    Tests marked ``own_database`` get a freshly migrated database of their own, committed for real.
+    """
+    if request.node.get_closest_marker("own_database"):
+        with empty_database(database.kind, request.getfixturevalue("tmp_path")) as url:
+            upgrade(url)
+            yield from make_env(url)
+        return
+    conn: Connection = request.getfixturevalue("db_connection")
+    test = conn.begin_nested()
+    try:
+        with joined_env(database, conn) as e:
+            yield e
+    finally:
+        if test.is_active:
+            test.rollback()
+
+
+@pytest.fixture(scope="module")
+def world(database: Database, db_connection: Connection) -> dict[str, Any]:
+    """The ids of one of each resource (``seed_world``), seeded once per module for its tests."""
+    with joined_env(database, db_connection) as e:
+        return seed_world(e)
 
 
 BENCHMARK_DOC = {

@@ -90,6 +90,7 @@ def test_cancel_a_queued_job(env: Env) -> None:
     assert again.status_code == 409
 
 
+@pytest.mark.own_database  # a worker thread runs beside the requests
 def test_cancel_a_running_job(env: Env) -> None:
     with env.sessions()() as db:
         job = submit_job(db, "test_wait", {}, env.user_ids["designer"])
@@ -121,6 +122,7 @@ def test_unknown_kind_is_refused(env: Env) -> None:
     assert r.status_code == 422 and r.json()["field"] == "kind"
 
 
+@pytest.mark.own_database  # a worker thread runs beside the requests
 def test_concurrent_workers_run_each_job_once(env: Env) -> None:
     tag = id(env)
     with env.sessions()() as db:

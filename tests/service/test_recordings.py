@@ -70,6 +70,7 @@ def test_record_an_impulse_trial_from_the_simulated_bike(env: Env, simbike: str)
     assert any(o is not None and 4 <= o <= 12 for o in omegas), analysis["weave"]
 
 
+@pytest.mark.own_database  # a worker thread runs beside the requests
 def test_stop_ends_a_recording_and_stores_it(env: Env, simbike: str) -> None:
     c, h = env.client, env.h("designer")
     dev = _device(env, simbike)

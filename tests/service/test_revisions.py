@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import threading
 
+import pytest
 from fastapi.testclient import TestClient
 
 from svc_support import BENCHMARK_DOC, Env
@@ -49,6 +50,7 @@ def test_outdated_save_answers_409_with_current(env: Env) -> None:
     assert [rev["document"]["parameters"]["mB"] for rev in c.get(f"/api/bicycles/{bid}/revisions", headers=h).json()] == [85.0, 80.0]
 
 
+@pytest.mark.own_database  # two clients write at once
 def test_two_concurrent_writers_one_409_no_update_lost(env: Env) -> None:
     """Two clients save on the same base version at the same moment, many times over."""
     h = env.h("designer")

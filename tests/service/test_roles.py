@@ -11,7 +11,7 @@ from typing import Any, Callable
 
 import pytest
 
-from svc_support import BENCHMARK_DOC, PASSWORDS, Env, seed_world as _world, teensy_log
+from svc_support import BENCHMARK_DOC, PASSWORDS, Env, teensy_log
 
 ROLES = ("admin", "designer", "reviewer", "viewer")
 ALL = set(ROLES)
@@ -144,8 +144,9 @@ def test_every_route_is_in_the_table(env: Env) -> None:
 
 
 @pytest.mark.parametrize("method,template,allowed,builder", ROUTES, ids=[f"{m} {p}" for m, p, _, _ in ROUTES])
-def test_route_roles(env: Env, method: str, template: str, allowed: set[str], builder: Req | None) -> None:
-    w = _world(env)
+def test_route_roles(env: Env, world: dict[str, Any], method: str, template: str, allowed: set[str],
+                     builder: Req | None) -> None:
+    w = world
     for who in (None, *ROLES):
         kwargs = builder(env, w, who or "viewer") if builder else {}
         path = _path(template, w, kwargs.pop("path", {}))
@@ -166,8 +167,8 @@ def test_public_routes(env: Env) -> None:
     assert r.status_code == 200 and r.json()["user"]["role"] == "viewer"
 
 
-def test_cancel_by_non_creator_is_refused(env: Env) -> None:
-    w = _world(env)  # w["job"] was made by the admin
+def test_cancel_by_non_creator_is_refused(env: Env, world: dict[str, Any]) -> None:
+    w = world  # w["job"] was made by the admin
     job = _fresh_job(env, w, "designer")
     other = env.client.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": w["bike"]}}, headers=env.h("admin")).json()["id"]
     assert env.client.post(f"/api/jobs/{other}/cancel", headers=env.h("designer")).status_code == 403
