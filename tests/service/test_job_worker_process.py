@@ -10,6 +10,8 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+import pytest
+
 from svc_support import BENCHMARK_DOC, Env
 
 
@@ -46,6 +48,7 @@ def poll_job(env: Env, job_id: int, statuses: set[str], timeout: float = 90) -> 
     raise AssertionError(f"job {job_id} did not reach {statuses} in {timeout} s: {job}")
 
 
+@pytest.mark.own_database  # the worker process must see the queued job
 def test_the_worker_process_runs_a_job_submitted_through_the_api(env: Env) -> None:
     assert env.settings.jobs_in_process is False  # only the separate process can run it
     c, h = env.client, env.h("designer")
