@@ -1,45 +1,72 @@
 """Blind-suite rates: N seeds per concealed effect, the share named and sized within 15 %.
 
-Run: ``.venv/bin/python bench/bench_blind.py [N_SEEDS [EFFECT ...]]`` (default 10 seeds of every
-effect, seeds 100..; about 20 s per case). ``BLIND_FIRST_SEED=200`` starts elsewhere, for fresh cases.
-Prints one line per case and a table of pass rates per effect (target: at least 90 %).
+Run: ``.venv/bin/python bench/bench_blind.py [--workers W] [N_SEEDS [EFFECT ...]]`` (default 10 seeds
+of every effect, seeds 100..; about 20 s per case on one core). ``BLIND_FIRST_SEED=200`` starts
+elsewhere, for fresh cases. With ``--workers W`` the cases run as tasks on a local Dask cluster of
+W worker processes (the cluster the sensitivity studies and the diagnosis use; 0: in this
+process). Prints one line per case, a table of pass rates per effect (target: at least 90 %)
+and the wall time.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
-import sys
 import time
 from pathlib import Path
 
-from refbike.diagnosis.blind import BLIND_CASES, blind_case
-from refbike.dynamics.parameters import load_parameter_set
+from refbike.diagnosis.blind import BLIND_CASES, BlindResult, blind_case
+from refbike.dynamics.parameters import ParameterSet, load_parameter_set
+from refbike.sensitivity.runner import open_client
 
 PLANT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sbw-thesis-2024" / "plant.json"
 
 
+def _timed_case(name: str, seed: int, nominal: ParameterSet) -> tuple[BlindResult, float]:
+    t0 = time.perf_counter()
+    return blind_case(name, seed, nominal), time.perf_counter() - t0
+
+
+def _line(name: str, seed: int, r: BlindResult, seconds: float) -> str:
+    top = " + ".join(f"{e['effect']}{e['parameters']}" for e in r.top_effects)
+    return (f"{name:26s} seed {seed}: {'ok  ' if r.passed else 'FAIL'} truth {r.truth_parameters} -> {r.verdict}: "
+            f"{top} (size error {r.magnitude_error:.1%}, {seconds:.0f} s)")
+
+
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 10
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=0, help="Dask worker processes (0: in this process)")
+    parser.add_argument("n_seeds", type=int, nargs="?", default=10)
+    parser.add_argument("effects", nargs="*")
+    args = parser.parse_args()
     nominal = load_parameter_set(PLANT)
-    names = sys.argv[2:] or list(BLIND_CASES)
+    names = args.effects or list(BLIND_CASES)
     unknown = sorted(set(names) - set(BLIND_CASES))
     if unknown:
         raise SystemExit(f"unknown effect(s) {unknown}; known: {', '.join(BLIND_CASES)}")
-    rates = {}
-    for name in names:
-        passed = 0
-        first = int(os.environ.get("BLIND_FIRST_SEED", "100"))
-        for seed in range(first, first + n):
-            t0 = time.perf_counter()
-            r = blind_case(name, seed, nominal)
-            passed += r.passed
-            top = " + ".join(f"{e['effect']}{e['parameters']}" for e in r.top_effects)
-            print(f"{name:26s} seed {seed}: {'ok  ' if r.passed else 'FAIL'} truth {r.truth_parameters} -> {r.verdict}: "
-                  f"{top} (size error {r.magnitude_error:.1%}, {time.perf_counter() - t0:.0f} s)", flush=True)
-        rates[name] = passed / n
+    first = int(os.environ.get("BLIND_FIRST_SEED", "100"))
+    cases = [(name, seed) for name in names for seed in range(first, first + args.n_seeds)]
+    t0 = time.perf_counter()
+    if args.workers:
+        with open_client(n_workers=args.workers) as client:
+            futures = [client.submit(_timed_case, name, seed, nominal, pure=False) for name, seed in cases]
+            results = []
+            for (name, seed), fut in zip(cases, futures):  # in order: the lines read as without workers
+                r, seconds = fut.result()
+                print(_line(name, seed, r, seconds), flush=True)
+                results.append(r)
+    else:
+        results = []
+        for name, seed in cases:
+            r, seconds = _timed_case(name, seed, nominal)
+            print(_line(name, seed, r, seconds), flush=True)
+            results.append(r)
+    elapsed = time.perf_counter() - t0
     print("\nper effect: share passed (target >= 90 %)")
-    for name, rate in rates.items():
-        print(f"  {name:26s} {rate:6.0%}")
+    for name in names:
+        mine = [r for (n, _), r in zip(cases, results) if n == name]
+        print(f"  {name:26s} {sum(r.passed for r in mine) / len(mine):6.0%}")
+    print(f"{len(cases)} cases in {elapsed:.0f} s on {args.workers or 'no'} Dask worker(s), load {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

@@ -35,3 +35,21 @@ def test_dask_runner_cancels(client) -> None:
     runner = DaskRunner(client, "S", "O", cancelled=lambda: True)
     with pytest.raises(Cancelled):
         runner.map(_task, [(1, 2)], ["one"], (0.0, 1.0))
+
+
+def test_setting_travels_without_its_memos(thesis_manifest) -> None:
+    """What a worker receives: the plant and controllers, with empty memos (a copy made while a
+    task fills them would otherwise break mid-way)."""
+    cloudpickle = pytest.importorskip("cloudpickle")
+    import pickle
+
+    from refbike.diagnosis.report import setting_from_experiment
+    from refbike.trials.manifest import load_experiment
+
+    setting = setting_from_experiment(load_experiment(thesis_manifest))
+    F, _ = setting.controllers["mm"].gains([2.0, 3.0])
+    setting.weave_seeds["seen"] = {2.0: complex(-2, 7)}
+    copy = pickle.loads(cloudpickle.dumps(setting))
+    assert copy.weave_seeds == {} and copy.controllers["mm"]._cache == {}
+    assert copy.nominal.values == setting.nominal.values
+    assert (copy.controllers["mm"].gains([2.0, 3.0])[0] == F).all()

@@ -218,9 +218,9 @@ def discrete_bode(loop: SampledLoop, frequencies_hz: ArrayLike) -> tuple[NDArray
     f = np.asarray(frequencies_hz, dtype=float).reshape(-1)
     z = np.exp(2j * np.pi * f * loop.T)
     n = loop.M.shape[0]
-    H = np.empty((2, f.size), dtype=complex)
-    for i, zi in enumerate(z):
-        H[:, i] = loop.C @ np.linalg.solve(zi * np.eye(n) - loop.M, loop.N)
+    # one stacked solve for every frequency (the same LAPACK solve per matrix as one at a time)
+    X = np.linalg.solve(z[:, None, None] * np.eye(n) - loop.M, np.broadcast_to(loop.N[:, None], (f.size, n, 1)))
+    H = loop.C @ X[..., 0].T
     with np.errstate(divide="ignore"):
         gain = 20 * np.log10(np.abs(H))
     return gain, np.degrees(np.angle(H))

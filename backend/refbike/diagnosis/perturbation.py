@@ -29,7 +29,7 @@ sampled loop and the simulator; its first four states are always ``[phi, delta, 
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any, Callable, Mapping, Sequence
 
@@ -44,7 +44,7 @@ from refbike.dynamics.whipple import BenchmarkMatrices, benchmark_matrices, stat
 from .effects import (ControlDelay, Effect, ForkEncoderScale, LeanRateGyroScale, MotorTorqueGain, ParameterErrorEffect,
                       SpeedSensorCalibration, SteerCoulombFriction, SteerViscousFriction, TireLateralSlip)
 
-__all__ = ["Perturbation", "perturbation", "plant_state_space", "EffectLoop"]
+__all__ = ["Perturbation", "perturbation", "plant_state_space", "plant_state_spaces", "EffectLoop"]
 
 
 @dataclass(frozen=True)
@@ -196,6 +196,26 @@ def plant_state_space(nominal: ParameterSet, p: Perturbation, speed: float) -> t
     A, B = hit[0].copy(), hit[1].copy()
     A[:, 3] -= B[:, 1] * p.viscous
     return A, B
+
+
+def plant_state_spaces(nominal: ParameterSet, p: Perturbation, speeds: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`plant_state_space` at each of ``speeds`` (true, m/s): ``A (k, n, n)``, ``B (k, n, 2)``."""
+    mats, _, memo = _true_matrices(nominal, p)
+    key = ("stack", tuple(float(v) for v in speeds), p.tyre)
+    hit = memo.get(key)
+    if hit is None:
+        if p.tyre is None:
+            A, B = state_space(mats, np.asarray(key[1]))
+            hit = (A, np.broadcast_to(np.asarray(B).reshape(4, 2), A.shape[:1] + (4, 2)).copy())
+        else:
+            pairs = [plant_state_space(nominal, replace(p, viscous=0.0), v) for v in key[1]]
+            hit = (np.stack([a for a, _ in pairs]), np.stack([b for _, b in pairs]))
+        if len(memo) > 256:
+            memo.clear()
+        memo[key] = hit
+    A, B = hit[0].copy(), hit[1]
+    A[:, :, 3] -= B[:, :, 1] * p.viscous
+    return A, B.copy()
 
 
 @dataclass(frozen=True)

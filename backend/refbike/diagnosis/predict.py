@@ -24,6 +24,7 @@ from refbike.trials.frequency_response import sine_fit_response
 from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
+from .discrete_stack import sampled_loops, stacked_bode, stacked_weaves
 from .perturbation import EffectLoop, Perturbation
 from .observations import Observations, wrap_deg
 
@@ -96,6 +97,12 @@ class Setting:
     def __post_init__(self) -> None:
         cached = {k: c if isinstance(c, CachedController) else CachedController(c) for k, c in self.controllers.items()}
         object.__setattr__(self, "controllers", cached)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # the facts only, not the memos: a copy sent to a Dask worker starts with empty ones (and
+        # is not read while a task on the sending worker still fills them)
+        plain = {k: c.controller for k, c in self.controllers.items()}  # type: ignore[attr-defined]
+        return (Setting, (self.nominal, plain, self.rate_hz, self.fork_rate))
 
 
 @dataclass(frozen=True)
@@ -243,12 +250,24 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
                 # a sample late and noisy), and the tyre states, which the log lacks
                 z = observed_start(loop, z, [3, *range(4, nx)], np.asarray(o.lean_rate))
                 q = free_response(loop, z, o.window_rows)
-                fit = fit_weave(np.arange(q.size) / setting.rate_hz, q, method=method)
+                t = np.arange(q.size) / setting.rate_hz
+                fit = fit_weave(t, q, method=method, p0=_weave_start(t, q, lam) if method == "default" else None)
                 if _usable(fit):
                     found[i] = complex(fit.sigma - lam.real, fit.omega - lam.imag)
             mean = np.mean(list(found.values())) if found else 0j
             bias[idx] = [found.get(i, mean) for i in idx] if hidden else mean
     return np.concatenate([bias, _bode_bias(setting, model, obs)])
+
+
+def _weave_start(t: NDArray[np.float64], q: NDArray[np.float64], lam: complex) -> NDArray[np.float64]:
+    """Start of the estimator's fit of a model response: the model's own weave eigenvalue, which
+    the fit lands near (it differs by the bias), with the linear weights that fit best there. The
+    recordings' start is found by a grid search over the data; for a noise-free model response
+    the eigenvalue is a better start and saves that search."""
+    e = np.exp(lam.real * t)
+    basis = np.column_stack([np.ones_like(t), e * np.sin(lam.imag * t), e * np.cos(lam.imag * t)])
+    coef, *_ = np.linalg.lstsq(basis, q, rcond=None)
+    return np.array([lam.real, lam.imag, *coef])
 
 
 def _usable(fit: Any) -> bool:
@@ -298,43 +317,51 @@ def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.
     return out
 
 
+def _stacked_predictions(setting: Setting, model: Model, obs: Observations, ctl: str,
+                         weave_cond: dict[tuple[str, float], list[int]], bode_groups: dict[tuple[str, float, float], list[int]],
+                         out: dict[str, NDArray[np.float64]]) -> None:
+    """Every condition of controller ``ctl`` as one stack of sampled loops: weave eigenvalues and
+    Bode gains and phases written into ``out`` at the observations' indices."""
+    speeds = sorted(v for c, v in weave_cond if c == ctl)
+    groups = [(key, idx) for key, idx in bode_groups.items() if key[0] == ctl]
+    amps = [float(np.mean([obs.weave[i].fork_rate_amplitude for i in weave_cond[(ctl, v)]])) for v in speeds]
+    loops = sampled_loops(setting.nominal, setting.controllers[ctl], speeds + [key[1] for key, _ in groups],
+                          model.perturbation, extra_viscous=[_equivalent_viscous(model.coulomb, a) for a in amps + [key[2] for key, _ in groups]],
+                          motor_scope=model.motor_scope, rate_hz=setting.rate_hz, fork_rate=setting.fork_rate)
+    if speeds:
+        near = _continuous_weave(setting, model, ctl, speeds)
+        lam = stacked_weaves(loops, range(len(speeds)), [near[v] for v in speeds])
+        for v, z in zip(speeds, lam):
+            out["sigma"][weave_cond[(ctl, v)]] = z.real
+            out["omega"][weave_cond[(ctl, v)]] = z.imag
+    if groups:
+        which = [len(speeds) + j for j, (_, idx) in enumerate(groups) for _ in idx]
+        rows = [i for _, idx in groups for i in idx]
+        gain, phase = stacked_bode(loops, which, [obs.bode[i].frequency_hz for i in rows])
+        out["lean"][rows], out["fork"][rows] = gain
+        out["lean_deg"][rows], out["fork_deg"][rows] = phase
+
+
 def predict(setting: Setting, model: Model, obs: Observations, bias: NDArray[np.complex128] | None = None) -> Prediction:
     """Predict every observation under ``model`` (``bias`` from :func:`estimator_bias`, or none)."""
-    weave_cond, bode_cond = _conditions(obs)
-    sigma = np.empty(len(obs.weave))
-    omega = np.empty(len(obs.weave))
-    for ctl in {c for c, _ in weave_cond}:
-        speeds = sorted(v for c, v in weave_cond if c == ctl)
-        near = _continuous_weave(setting, model, ctl, speeds)
-        for v in speeds:
-            idx = weave_cond[(ctl, v)]
-            loop = _condition_loop(setting, model, ctl, v, [obs.weave[i].fork_rate_amplitude for i in idx])
-            lam = discrete_weave(loop, near[v])
-            sigma[idx] = lam.real
-            omega[idx] = lam.imag
+    weave_cond, _ = _conditions(obs)
+    bode_groups = _bode_groups(model, obs)
     nw, nb = len(obs.weave), len(obs.bode)
-    gain_bias = phase_bias = None
+    out = {"sigma": np.empty(nw), "omega": np.empty(nw), "lean": np.empty(nb), "fork": np.empty(nb),
+           "lean_deg": np.empty(nb), "fork_deg": np.empty(nb)}
+    for ctl in sorted({c for c, _ in weave_cond} | {key[0] for key in bode_groups}):
+        _stacked_predictions(setting, model, obs, ctl, weave_cond, bode_groups, out)
+    sigma, omega = out["sigma"], out["omega"]
+    lean, fork, lean_deg, fork_deg = out["lean"], out["fork"], out["lean_deg"], out["fork_deg"]
     if bias is not None:
         sigma = sigma + bias[:nw].real
         omega = omega + bias[:nw].imag
         if bias.size >= nw + nb and nb:
-            gain_bias = bias[nw:nw + nb]
+            lean = lean + bias[nw:nw + nb].real
+            fork = fork + bias[nw:nw + nb].imag
         if bias.size == nw + 2 * nb and nb:
-            phase_bias = bias[nw + nb:]
-    lean, fork = np.empty(nb), np.empty(nb)
-    lean_deg, fork_deg = np.empty(nb), np.empty(nb)
-    for (ctl, v, amp), idx in _bode_groups(model, obs).items():
-        loop = _condition_loop(setting, model, ctl, v, [amp])
-        freqs = np.array([obs.bode[i].frequency_hz for i in idx])
-        gain, phase = discrete_bode(loop, freqs)
-        lean[idx], fork[idx] = gain
-        lean_deg[idx], fork_deg[idx] = phase
-    if gain_bias is not None:
-        lean = lean + gain_bias.real
-        fork = fork + gain_bias.imag
-    if phase_bias is not None:
-        lean_deg = wrap_deg(lean_deg + phase_bias.real)
-        fork_deg = wrap_deg(fork_deg + phase_bias.imag)
+            lean_deg = wrap_deg(lean_deg + bias[nw + nb:].real)
+            fork_deg = wrap_deg(fork_deg + bias[nw + nb:].imag)
     speed_logged = model.perturbation.measured_speed(obs.speed_true)
     return Prediction(sigma, omega, lean, fork, np.asarray(speed_logged, dtype=float), lean_deg, fork_deg)
 
