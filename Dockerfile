@@ -1,4 +1,5 @@
-# RefBike web service image: the package (editable, so migrations/ sits beside it), the refbike command.
+# RefBike web service image: the package installed as a wheel (UI and migrations are package data),
+# the refbike command. docker-compose.yml runs the same commands as scripts/stack-smoke.sh.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -6,15 +7,19 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     REFBIKE_DATA_DIR=/data
 
-WORKDIR /app
-COPY pyproject.toml alembic.ini ./
+WORKDIR /src
+COPY pyproject.toml README.md ./
 COPY backend ./backend
 COPY frontend ./frontend
 COPY device_bridge ./device_bridge
 COPY migrations ./migrations
-RUN pip install -e . \
+# not editable: the image runs the installed package, the sources are removed
+RUN pip install . \
+    && rm -rf /src \
     && useradd --system --uid 10001 --home-dir /app refbike \
-    && mkdir -p /data && chown refbike /data
+    && mkdir -p /app /data && chown refbike /data
+WORKDIR /app
+COPY alembic.ini ./
 USER refbike
 EXPOSE 8000
 # docker-compose.yml runs `alembic upgrade head` first; standalone, `refbike serve` migrates itself

@@ -10,6 +10,7 @@ from typing import AsyncIterator
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 
+from refbike.service.api_docs import mount_api_docs
 from refbike.service.db import make_engine, make_sessionmaker
 from refbike.service.eigen_cache import EigenCache
 from refbike.service.jobs.worker import Worker
@@ -67,6 +68,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         ),
         lifespan=lifespan,
         responses={422: PROBLEM_RESPONSES[422]},
+        docs_url=None, redoc_url=None,  # FastAPI's pages load from CDNs: api_docs serves local ones
     )
     app.state.settings = settings
     app.state.engine = engine
@@ -90,6 +92,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(router, prefix=API_PREFIX, responses=PROBLEM_RESPONSES)
     from refbike.service.pages import mount_frontend  # the browser UI (frontend/) at /
     mount_frontend(app)
+    mount_api_docs(app)
 
     # make the problem schema part of the document even where no route references it directly
     original = app.openapi
