@@ -1,0 +1,209 @@
+"""Hardware in the loop, simulated: record, diagnose, compensate, push, record again.
+
+One *case* is a simulated bike (``python -m device_bridge.simbike --effects ...``, run faster than
+real time) with effects concealed in it. Through the bridge (HELLO, push, SET_CONTROLLER,
+PERTURB, TELEMETRY recorded as Teensy logs) the plain model-matching table is pushed and the
+thesis protocol recorded (impulse trials with matching off and on, sine trials at 4 m/s); the
+recordings are diagnosed (``refbike.diagnosis``) knowing nothing of the effects, the
+compensated table is designed from the diagnosis and pushed, and the impulse trials with
+matching on are recorded again. The measured weave eigenvalue (the recordings' own weave fits)
+is compared per speed with reference + SIL.
+
+Used by ``bench/bench_compensation.py`` and by a slow test.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from device_bridge.messages import Ack, ControllerMode, PerturbationKind, Perturb, SimSetSpeed
+from device_bridge.push import push_table, set_controller
+from device_bridge.simbike.bicycle import default_plant_path
+from device_bridge.simbike.testing import running_simbike
+from device_bridge.table import GainTable as DeviceTable
+from device_bridge.telemetry import FramedTelemetryRecorder
+from device_bridge.transport import SerialTransport
+from refbike.diagnosis.compensate import design_compensation, diagnosed_model
+from refbike.diagnosis.report import diagnose
+from refbike.diagnosis.synthetic import THESIS_MATCHING
+from refbike.dynamics.closed_loop import reference_loop
+from refbike.dynamics.controllers import THESIS_SIL, ModelMatching
+from refbike.dynamics.matching import solve_reference
+from refbike.dynamics.modes import eigen_sweep
+from refbike.dynamics.parameters import load_parameter_set
+from refbike.trials.analysis import analyse_experiment
+from refbike.trials.filenames import trial_file_name
+from refbike.trials.manifest import load_experiment
+
+#: the bike's loop rate on the wall clock (100: real time); the host must keep up with its
+#: telemetry (a dropped frame is a gap in the log, refused below), so only a few times real time
+LOOP_HZ = 300.0
+IMPULSE_SPEEDS = (2.0, 3.0, 4.0, 5.0)
+SINE_FREQUENCIES = (1.0, 1.5, 2.0, 2.5, 3.0)
+#: a lateral push: 40 N m lean torque for 0.15 s (a lean-rate kick of about 0.45 rad/s on the thesis bike)
+PUSH = (40.0, 0.15)
+PUSH_TIMES = (1.0, 5.0, 9.0)
+IMPULSE_LENGTH = 13.0
+SENSOR_NOISE = 0.002
+
+
+def thesis_design() -> ModelMatching:
+    plant = load_parameter_set(default_plant_path())
+    ref = solve_reference(plant, dict(THESIS_MATCHING["changed"]), list(THESIS_MATCHING["dependent"]), THESIS_MATCHING["solve_at"])
+    return ModelMatching(plant, ref, THESIS_SIL)
+
+
+def plain_table(design: ModelMatching) -> DeviceTable:
+    speeds = np.arange(1.0, 8.0 + 1e-9, 0.25)
+    F, G = design.gains(speeds)
+    return DeviceTable(speeds, F, G)
+
+
+def reference_weave(design: ModelMatching, speeds: Sequence[float]) -> dict[float, complex]:
+    grid = np.unique(np.concatenate([np.linspace(0.5, 8.0, 76), np.asarray(speeds, dtype=float)]))
+    sweep = eigen_sweep(reference_loop(design.reference, design.sil), grid, critical_speeds=False)
+    return {float(v): complex(sweep.modes["weave"][int(np.argmin(np.abs(grid - v)))]) for v in speeds}
+
+
+class TelemetryGap(RuntimeError):
+    """The host lost telemetry frames: the log would not be one row per loop."""
+
+
+class Rig:
+    """The bench around one running simulated bike: records trials into a folder."""
+
+    def __init__(self, transport: SerialTransport, folder: Path) -> None:
+        self.transport = transport
+        self.folder = folder
+        self.trials: list[dict[str, Any]] = []
+
+    def _record(self, rel: str, speed: float, mode: ControllerMode, events: Sequence[tuple[float, Any]], length: float) -> None:
+        """Record ``length`` s (simulated) and send each event's message at its time (by the log's rows)."""
+        self.transport.request(SimSetSpeed(speed), Ack)
+        set_controller(self.transport, mode)
+        path = self.folder / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        recorder = FramedTelemetryRecorder(self.transport)
+        recorder.start(path)
+        try:
+            for t, message in list(events) + [(length, None)]:
+                while recorder.rows < int(round(t * 100)):
+                    if recorder.error is not None:
+                        raise recorder.error
+                    time.sleep(0.002)
+                if message is not None:
+                    self.transport.request(message, Ack)
+        finally:
+            recorder.stop()
+        if recorder.gaps:
+            raise TelemetryGap(f"{rel}: {recorder.gaps} telemetry frames lost; lower LOOP_HZ")
+
+    def impulse(self, speed: float, table_on: bool, subfolder: str = "impulse") -> None:
+        controller = "mm" if table_on else "sil"
+        rel = f"{subfolder}/{trial_file_name('impulse', controller, speed)}"
+        settle = 3.0  # the previous trial's motion dies out inside the recording's first seconds
+        events = [(settle + t, Perturb(PerturbationKind.IMPULSE, (1.0 if k % 2 == 0 else -1.0) * PUSH[0], 0.0, PUSH[1]))
+                  for k, t in enumerate(PUSH_TIMES)]
+        self._record(rel, speed, ControllerMode.TABLE if table_on else ControllerMode.SIL, events, settle + IMPULSE_LENGTH)
+        self.trials.append({"file": rel, "kind": "impulse", "controller": controller, "speed_mps": float(speed)})
+
+    def sine(self, speed: float, frequency: float, table_on: bool) -> None:
+        controller = "mm" if table_on else "sil"
+        rel = f"sine-{speed:g}mps/{trial_file_name('sine', controller, speed, frequency)}"
+        duration = 3.0 + 10.0 / frequency
+        events = [(1.0, Perturb(PerturbationKind.SINE, 1.0, frequency, duration))]
+        self._record(rel, speed, ControllerMode.TABLE if table_on else ControllerMode.SIL, events, duration + 1.2)
+        self.trials.append({"file": rel, "kind": "sine", "controller": controller, "speed_mps": float(speed),
+                            "frequency_hz": float(frequency)})
+
+    def manifest(self, name: str, trials: Sequence[dict[str, Any]]) -> Path:
+        doc = {"name": name, "plant": str(default_plant_path()),
+               "controller": {"sil": {"v_avg": THESIS_SIL.v_avg, "k_low": THESIS_SIL.k_low, "k_high": THESIS_SIL.k_high},
+                              "matching": {k: (dict(v) if isinstance(v, dict) else v) for k, v in THESIS_MATCHING.items()}},
+               "sample_rate_hz": 100, "trials": list(trials)}
+        doc["controller"]["matching"]["dependent"] = list(THESIS_MATCHING["dependent"])
+        path = self.folder / f"{name}.json"
+        path.write_text(json.dumps(doc, indent=1))
+        return path
+
+
+def measured_weave(manifest: Path) -> dict[float, complex]:
+    """Mean accepted weave fit per speed of the manifest's impulse trials, 1/s."""
+    analysis = analyse_experiment(load_experiment(manifest))
+    out: dict[float, list[complex]] = {}
+    for trial in analysis.trials:
+        if trial.kind != "impulse":
+            continue
+        for w in trial.weave:
+            if w.get("accepted", True) and w.get("sigma") is not None and np.isfinite(w["sigma"]):
+                out.setdefault(float(trial.speed_mps), []).append(complex(w["sigma"], w["omega"]))
+    return {v: complex(np.mean(z)) for v, z in out.items()}
+
+
+@dataclass
+class CaseResult:
+    effects: str
+    diagnosed: str
+    speeds: list[float]
+    reference: dict[float, complex]
+    plain: dict[float, complex]
+    compensated: dict[float, complex]
+    compensation: dict[str, Any]
+    safety_passed: bool
+    pushed: bool
+    seconds: float
+    notes: list[str] = field(default_factory=list)
+
+    def error(self, which: str) -> dict[float, float]:
+        got = getattr(self, which)
+        return {v: abs(got[v] - self.reference[v]) / abs(self.reference[v]) if v in got else float("nan") for v in self.speeds}
+
+    def passes(self) -> bool:
+        """Within 5 % of reference + SIL at every speed, or the error down by 80 % (the looser)."""
+        plain, comp = self.error("plain"), self.error("compensated")
+        return all(comp[v] <= max(0.05, 0.2 * plain[v]) for v in self.speeds)
+
+
+def run_case(effects: str, folder: Path, *, impulse_speeds: Sequence[float] = IMPULSE_SPEEDS,
+             sine_frequencies: Sequence[float] = SINE_FREQUENCIES, seed: int = 0) -> CaseResult:
+    """One case of the module docstring; ``effects`` in the simulated bike's ``--effects`` form."""
+    from refbike.diagnosis.safety_models import check_compensated
+
+    t0 = time.monotonic()
+    design = thesis_design()
+    folder.mkdir(parents=True, exist_ok=True)
+    args = ["--loop-hz", f"{LOOP_HZ:g}", "--noise", f"{SENSOR_NOISE:g}", "--seed", str(seed)]
+    if effects:
+        args += ["--effects", effects]
+    with running_simbike(*args) as url, SerialTransport(url, baudrate=None, reply_timeout=2.0) as transport:
+        rig = Rig(transport, folder)
+        pushed = push_table(transport, plain_table(design), who="bench").ok
+        for table_on in (False, True):
+            for v in impulse_speeds:
+                rig.impulse(v, table_on)
+            for f in sine_frequencies:
+                rig.sine(4.0, f, table_on)
+        first = rig.manifest("recorded-plain", rig.trials)
+        report = diagnose(load_experiment(first), progress=None)
+        dm = diagnosed_model(report)
+        result = design_compensation(design, dm)
+        safety = check_compensated(design, dm, result)
+        table = DeviceTable.from_contract(result.to_dict())
+        pushed = pushed and push_table(transport, table, who="bench").ok
+        before = len(rig.trials)
+        for v in impulse_speeds:
+            rig.impulse(v, True, subfolder="impulse-compensated")
+        second = rig.manifest("recorded-compensated", rig.trials[before:])
+    plain_trials = [t for t in rig.trials[:before] if t["kind"] == "impulse" and t["controller"] == "mm"]
+    plain_manifest = rig.manifest("plain-mm", plain_trials)
+    speeds = [float(v) for v in impulse_speeds]
+    label = " + ".join(f"{e.name}({', '.join(f'{k}={v:.3g}' for k, v in e.parameters.items())})" for e in dm.effects) or "nothing"
+    return CaseResult(effects or "none", label, speeds, reference_weave(design, speeds), measured_weave(plain_manifest),
+                      measured_weave(second), result.compensation.to_dict(), safety.passed, pushed,
+                      time.monotonic() - t0, result.uncompensable)
