@@ -46,7 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     names = args.cases or list(CASES)
     freqs = (1.0, 2.0, 3.0) if args.quick else hil.SINE_FREQUENCIES
-    print(f"{'case':32s} {'diagnosed':70s} {'speed':>5s} {'plain':>7s} {'comp':>7s}  ok")
+    print("weave error |lambda - lambda_ref| / |lambda_ref| vs reference + SIL; raw: the recordings' 1 s weave fits; "
+          "like for like: those fits less the estimator's own bias (as the diagnosis compares them)")
+    print(f"{'case':32s} {'diagnosed':60s} {'speed':>5s} {'raw plain':>9s} {'raw comp':>9s} {'plain':>7s} {'comp':>7s}  ok")
     failures = 0
     for name in names:
         with tempfile.TemporaryDirectory() as tmp:
@@ -56,13 +58,15 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name:32s} FAILED: {type(exc).__name__}: {exc}", flush=True)
                 failures += 1
                 continue
-        plain, comp = r.error("plain"), r.error("compensated")
+        raw_plain, raw_comp = r.error("plain"), r.error("compensated")
+        plain, comp = r.error("plain_debiased"), r.error("compensated_debiased")
         ok = r.passes()
         failures += not ok
         for i, v in enumerate(r.speeds):
-            label = (name, r.diagnosed[:70]) if i == 0 else ("", "")
+            label = (name, r.diagnosed[:60]) if i == 0 else ("", "")
             hit = comp[v] <= max(0.05, 0.2 * plain[v])
-            print(f"{label[0]:32s} {label[1]:70s} {v:5.1f} {100 * plain[v]:6.1f}% {100 * comp[v]:6.1f}%  {'yes' if hit else 'NO'}")
+            print(f"{label[0]:32s} {label[1]:60s} {v:5.1f} {100 * raw_plain[v]:8.1f}% {100 * raw_comp[v]:8.1f}% "
+                  f"{100 * plain[v]:6.1f}% {100 * comp[v]:6.1f}%  {'yes' if hit else 'NO'}")
         print(f"{'':32s} compensation {r.compensation}; safety {'passed' if r.safety_passed else 'REFUSED'}; "
               f"pushed {r.pushed}; {r.seconds:.0f} s", flush=True)
         for note in r.notes:

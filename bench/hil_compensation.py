@@ -146,6 +146,26 @@ def measured_weave(manifest: Path) -> dict[float, complex]:
     return {v: complex(np.mean(z)) for v, z in out.items()}
 
 
+def debiased_weave(manifest: Path, design: ModelMatching, controller: Any, model: Any) -> dict[float, complex]:
+    """Mean measured weave per speed with the weave estimator's own bias removed, 1/s.
+
+    A 1 s fit of a lean-rate record is not the eigenvalue: other modes ring in the window and
+    the window is short. As in the diagnosis (like for like), the loop (``controller`` on the bike
+    described by ``model``) is run from each window's logged start through the same estimator,
+    and that fit's offset from the loop's eigenvalue is taken off the measurement.
+    """
+    from refbike.diagnosis.observations import collect_observations
+    from refbike.diagnosis.predict import Setting, estimator_bias
+
+    obs = collect_observations(load_experiment(manifest))
+    setting = Setting(design.plant, {"mm": controller}, 100.0)
+    bias = estimator_bias(setting, model, obs)[: len(obs.weave)]
+    out: dict[float, list[complex]] = {}
+    for o, b in zip(obs.weave, bias):
+        out.setdefault(float(o.speed), []).append(complex(o.sigma - b.real, o.omega - b.imag))
+    return {v: complex(np.mean(z)) for v, z in out.items()}
+
+
 @dataclass
 class CaseResult:
     effects: str
@@ -154,6 +174,8 @@ class CaseResult:
     reference: dict[float, complex]
     plain: dict[float, complex]
     compensated: dict[float, complex]
+    plain_debiased: dict[float, complex]
+    compensated_debiased: dict[float, complex]
     compensation: dict[str, Any]
     safety_passed: bool
     pushed: bool
@@ -164,9 +186,10 @@ class CaseResult:
         got = getattr(self, which)
         return {v: abs(got[v] - self.reference[v]) / abs(self.reference[v]) if v in got else float("nan") for v in self.speeds}
 
-    def passes(self) -> bool:
-        """Within 5 % of reference + SIL at every speed, or the error down by 80 % (the looser)."""
-        plain, comp = self.error("plain"), self.error("compensated")
+    def passes(self, which: str = "_debiased") -> bool:
+        """Within 5 % of reference + SIL at every speed, or the error down by 80 % (the looser);
+        ``which`` "" judges the raw fits, "_debiased" the fits with the estimator's bias removed."""
+        plain, comp = self.error("plain" + which), self.error("compensated" + which)
         return all(comp[v] <= max(0.05, 0.2 * plain[v]) for v in self.speeds)
 
 
@@ -204,6 +227,12 @@ def run_case(effects: str, folder: Path, *, impulse_speeds: Sequence[float] = IM
     plain_manifest = rig.manifest("plain-mm", plain_trials)
     speeds = [float(v) for v in impulse_speeds]
     label = " + ".join(f"{e.name}({', '.join(f'{k}={v:.3g}' for k, v in e.parameters.items())})" for e in dm.effects) or "nothing"
+    from refbike.dynamics.compensation import CompensatedController
+    from refbike.dynamics.gain_table import TableController
+
+    model = dm.model()
+    compensated = CompensatedController(TableController(result.table), result.compensation, coulomb_slope=False)
     return CaseResult(effects or "none", label, speeds, reference_weave(design, speeds), measured_weave(plain_manifest),
-                      measured_weave(second), result.compensation.to_dict(), safety.passed, pushed,
-                      time.monotonic() - t0, result.uncompensable)
+                      measured_weave(second), debiased_weave(plain_manifest, design, design, model),
+                      debiased_weave(second, design, compensated, model), result.compensation.to_dict(), safety.passed,
+                      pushed, time.monotonic() - t0, result.uncompensable)
