@@ -136,8 +136,9 @@ def test_a_worker_error_reaches_the_caller(client) -> None:
 def test_job_runs_both_studies_on_a_configured_scheduler(client, thesis_plant) -> None:
     doc = thesis_plant.to_dict()
     messages: list[tuple[float, str]] = []
-    options = {"sobol_n": 64, "num_resamples": 50, "oat_points": 5, "batch_size": 400, "scheduler": client.scheduler.address}
-    result = run_sensitivity_job(doc, options, lambda f, m: messages.append((f, m)), lambda: False)
+    options = {"sobol_n": 64, "num_resamples": 50, "oat_points": 5, "batch_size": 400}
+    result = run_sensitivity_job(doc, options, lambda f, m: messages.append((f, m)), lambda: False,
+                                 scheduler=client.scheduler.address)
     json.dumps(result, allow_nan=False)
     assert result["cluster"]["local"] is False and result["cluster"]["workers"] == 2
     assert messages[-1] == (1.0, "done")
@@ -151,12 +152,12 @@ def test_job_runs_both_studies_on_a_configured_scheduler(client, thesis_plant) -
 
 def test_job_cancelled_before_work(client, thesis_plant) -> None:
     with pytest.raises(StudyCancelled):
-        run_sensitivity_job(thesis_plant.to_dict(), {"scheduler": client.scheduler.address}, lambda f, m: None, lambda: True)
+        run_sensitivity_job(thesis_plant.to_dict(), {}, lambda f, m: None, lambda: True, scheduler=client.scheduler.address)
 
 
 @pytest.mark.parametrize(
     "options, field",
-    [({"sobol_n": 100}, None), ({"bogus": 1}, "bogus"), ({"studies": ["mcmc"]}, "studies"), ({"dependent": ["IRyy", "c"]}, "dependent.c")],
+    [({"sobol_n": 100}, None), ({"bogus": 1}, "bogus"), ({"scheduler": "tcp://elsewhere:8786"}, "scheduler"), ({"studies": ["mcmc"]}, "studies"), ({"dependent": ["IRyy", "c"]}, "dependent.c")],
 )
 def test_job_refuses_bad_options(thesis_plant, options: dict, field: str | None) -> None:
     with pytest.raises(SensitivityOptionError) as info:

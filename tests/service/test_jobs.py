@@ -8,7 +8,10 @@ import time
 
 import pytest
 
+from pydantic import BaseModel, ConfigDict
+
 from refbike.service import job_queue
+from refbike.service.job_params import JOB_PARAMS
 from refbike.service.job_queue import JOB_KIND_NAMES, submit_job
 from refbike.service.jobs import JOB_KINDS, JobContext, JobFailed, Worker, run_one
 from svc_support import BENCHMARK_DOC, Env, make_env
@@ -35,11 +38,22 @@ def _fail(ctx: JobContext) -> None:
     raise JobFailed("speeds must be positive", "speeds")
 
 
+class _CountParams(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    tag: int
+    n: int
+
+
+class _NoParams(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
 @pytest.fixture(autouse=True)
 def _test_kinds(monkeypatch: pytest.MonkeyPatch) -> None:
     """The kinds these tests run, added to the registry (and the queue's names) for one test."""
-    for name, fn in (("test_count", _count), ("test_wait", _wait), ("test_fail", _fail)):
+    for name, fn, schema in (("test_count", _count, _CountParams), ("test_wait", _wait, _NoParams), ("test_fail", _fail, _NoParams)):
         monkeypatch.setitem(JOB_KINDS, name, fn)
+        monkeypatch.setitem(JOB_PARAMS, name, schema)
     monkeypatch.setattr(job_queue, "JOB_KIND_NAMES", JOB_KIND_NAMES | {"test_count", "test_wait", "test_fail"})
 
 
@@ -218,17 +232,16 @@ def test_match_sensitivity_study_runs_as_a_job(tmp_path) -> None:
 
     url = f"sqlite:///{tmp_path / 'study.db'}"
     upgrade(url)
-    for env in make_env(url):
+    for env in make_env(url, dask_workers=1):
         c, h = env.client, env.h("designer")
         bid = c.post("/api/bicycles", json={"document": thesis_plant_document()}, headers=h).json()["id"]
-        options = {"studies": ["oat"], "oat_points": 3, "names": ["IBxx", "mB"], "n_workers": 1}
+        options = {"studies": ["oat"], "oat_points": 3, "names": ["IBxx", "mB"]}
         job = c.post("/api/jobs", json={"kind": "match_sensitivity", "params": {"bicycle_id": bid, "options": options}}, headers=h).json()
         bad = c.post("/api/jobs", json={"kind": "match_sensitivity", "params": {"bicycle_id": bid, "options": {"oat_points": 0}}},
-                     headers=h).json()
-        run_one(env.sessions())
-        run_one(env.sessions())
+                     headers=h)
+        assert bad.status_code == 422 and bad.json()["field"].endswith("params.options.oat_points")  # refused before it is queued
+        run_one(env.sessions(), settings=env.settings)
         done = c.get(f"/api/jobs/{job['id']}", headers=h).json()
         assert done["status"] == "succeeded", done["error"]
         assert done["result"]["setup"]["names"] == ["IBxx", "mB"] and "oat" in done["result"]
-        refused = c.get(f"/api/jobs/{bad['id']}", headers=h).json()
-        assert refused["status"] == "failed" and refused["error"]["field"] == "options.oat_points"
+        assert done["result"]["cluster"]["local"] is True and done["result"]["cluster"]["workers"] == 1

@@ -54,8 +54,6 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "seed": 0,
     "tolerance": {"eigenvalue_error": 0.2, "bode_error": 1.0},
     "batch_size": 2000,
-    "scheduler": None,
-    "n_workers": 2,
     #: what the study is of, echoed in ``setup`` for the pages (e.g. ``{"id", "version", "name"}`` of a design)
     "design": None,
 }
@@ -78,7 +76,7 @@ def _options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     studies = list(opts["studies"])
     if not studies or set(studies) - {"oat", "sobol"}:
         raise SensitivityOptionError("studies: a non-empty list of 'oat' and 'sobol'", "studies")
-    for key in ("oat_points", "sobol_n", "num_resamples", "batch_size", "n_workers"):
+    for key in ("oat_points", "sobol_n", "num_resamples", "batch_size"):
         if not isinstance(opts[key], int) or isinstance(opts[key], bool) or opts[key] < 1:
             raise SensitivityOptionError(f"{key}: must be a positive integer, got {opts[key]!r}", key)
     if not 0 < float(opts["conf_level"]) < 1:
@@ -155,6 +153,9 @@ def run_sensitivity_job(
     options: Mapping[str, Any] | None,
     progress: Progress,
     cancelled: Cancelled,
+    *,
+    scheduler: str | None = None,
+    n_workers: int = 2,
 ) -> dict[str, Any]:
     """Run the one-at-a-time and Sobol studies of a model-matching design.
 
@@ -169,6 +170,11 @@ def run_sensitivity_job(
     cancelled : callable
         Returns True to stop; the runner then raises
         :class:`~refbike.sensitivity.runner.StudyCancelled`.
+    scheduler : str, optional
+        The Dask scheduler to run on (the operator's setting, never a request's); default
+        ``$REFBIKE_DASK_SCHEDULER``, else a local cluster.
+    n_workers : int
+        Worker processes of a local cluster.
 
     Returns
     -------
@@ -224,12 +230,12 @@ def run_sensitivity_job(
         "precision": None,
     }
     timing: dict[str, float] = {}
-    with open_client(opts["scheduler"], opts["n_workers"]) as client:
+    with open_client(scheduler, n_workers) as client:
         timing["cluster_start"] = time.perf_counter() - t_start
         info = client.scheduler_info()
         result["cluster"] = {
             "scheduler": client.scheduler.address,
-            "local": not (opts["scheduler"] or os.environ.get(SCHEDULER_ENV)),
+            "local": not (scheduler or os.environ.get(SCHEDULER_ENV)),
             "workers": len(info.get("workers", {})),
         }
         if design is not None:

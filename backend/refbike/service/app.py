@@ -9,12 +9,15 @@ from typing import AsyncIterator
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+from sqlalchemy import text
 
 from refbike.service.api_docs import mount_api_docs
 from refbike.service.db import make_engine, make_sessionmaker
 from refbike.service.eigen_cache import EigenCache
 from refbike.service.jobs.worker import Worker
+from refbike.service.pages import mount_frontend
 from refbike.service.problems import PROBLEM_RESPONSES, ProblemModel, install_problem_handlers, problem_response
+from refbike.service.routers import ROUTERS
 from refbike.service.settings import Settings
 from refbike.store.repositories import NotFound
 
@@ -29,8 +32,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     The schema is not created here: run ``alembic upgrade head`` (``refbike serve`` does it).
     """
-    from refbike.service.routers import ROUTERS
-
     settings = settings or Settings()
     engine = make_engine(settings.sqlalchemy_url)
     sessions = make_sessionmaker(engine)
@@ -39,7 +40,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         worker = None
         if settings.jobs_in_process:
-            worker = Worker(sessions, settings.jobs_threads, settings.jobs_poll_seconds)
+            worker = Worker(sessions, settings.jobs_threads, settings.jobs_poll_seconds, settings=settings)
             worker.start()
         app.state.worker = worker
         # everything imported so far lives as long as the process: keep it out of the cyclic
@@ -82,15 +83,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.get("/api/health", tags=["meta"], summary="Liveness and database check")
     def health() -> dict[str, str]:
-        from sqlalchemy import text
-
         with engine.connect() as conn:
             conn.execute(text("SELECT 1"))
         return {"status": "ok"}
 
     for router in ROUTERS:
         app.include_router(router, prefix=API_PREFIX, responses=PROBLEM_RESPONSES)
-    from refbike.service.pages import mount_frontend  # the browser UI (frontend/) at /
     mount_frontend(app)
     mount_api_docs(app)
 

@@ -24,6 +24,7 @@ import numpy as np
 from fastapi.responses import Response
 
 from refbike.service.encoding import render_json
+from refbike.service.schemas import EigenOut
 
 __all__ = ["EigenCache", "grid_key", "render_json", "eigen_response"]
 
@@ -97,8 +98,6 @@ def eigen_response(cache: EigenCache, key: tuple, speeds: np.ndarray, compute_do
     ``compute_doc`` returns the ``EigenOut`` document; it is validated and dumped as the route's
     response model would be, so a hit answers the very bytes a miss does.
     """
-    from refbike.service.schemas import EigenOut
-
     def compute() -> bytes:
         return render_json(EigenOut.model_validate(compute_doc()).model_dump(mode="json"))
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["plain", "render_json", "finite_or_none", "MAX_DEPTH"]
+__all__ = ["plain", "shown", "render_json", "finite_or_none", "MAX_DEPTH"]
 
 #: deeper than any document RefBike makes; a deeper value is refused rather than stored
 MAX_DEPTH = 64
@@ -66,6 +66,15 @@ def plain(value: Any, _depth: int = 0) -> Any:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return plain(dataclasses.asdict(value), d)
     return str(value)
+
+
+def shown(value: Any) -> Any:
+    """A stored JSON value as a listing can always show it: ``plain(value)``, or for a value nested too
+    deeply (stored before its schema bounded it) a note saying so, so one row never breaks a listing."""
+    try:
+        return plain(value)
+    except ValueError as exc:
+        return {"unreadable": str(exc)}
 
 
 def render_json(doc: Any) -> bytes:

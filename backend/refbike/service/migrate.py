@@ -7,6 +7,9 @@ from pathlib import Path
 
 from alembic import command
 from alembic.config import Config
+from alembic.runtime.migration import MigrationContext
+
+from refbike.service.db import make_engine
 
 __all__ = ["MIGRATIONS_DIR", "alembic_config", "upgrade", "downgrade", "current_revision"]
 
@@ -33,10 +36,6 @@ def downgrade(url: str, revision: str) -> None:
 
 
 def current_revision(url: str) -> str | None:
-    from alembic.runtime.migration import MigrationContext
-
-    from refbike.service.db import make_engine
-
     engine = make_engine(url)
     try:
         with engine.connect() as conn:

@@ -6,23 +6,18 @@ from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import Path
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
-from refbike.dynamics.controllers import THESIS_SIL
+from refbike.service.fields import MAX_ID, Id, SilIn, SolveAtIn, Strict
+from refbike.service.job_params import AnalysisOptions, MatchSensitivityParams, SensitivityParams
 from refbike.store.models import ROLES
 
 Role = Literal["admin", "designer", "reviewer", "viewer"]
 assert set(Role.__args__) == set(ROLES)  # type: ignore[attr-defined]
 
 
-#: ids and versions are 32-bit integer columns (PostgreSQL ``integer``)
-MAX_ID = 2**31 - 1
-Id = Annotated[int, Field(ge=1, le=MAX_ID)]
+#: an id in a path (``Id`` in a body)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
-
-
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
 # --- accounts -----------------------------------------------------------------------------------
@@ -123,9 +118,6 @@ class BicycleOut(BaseModel):
 
 
 # --- designs ------------------------------------------------------------------------------------
-SolveAtIn = float | Literal["each_speed", "all_speeds"]
-
-
 class DesignIn(Strict):
     name: str = Field(min_length=1, max_length=200)
     bicycle_id: Id
@@ -307,7 +299,7 @@ class JobOut(BaseModel):
 
 
 class AnalysisIn(Strict):
-    params: dict[str, Any] = Field(default_factory=dict)
+    params: AnalysisOptions = Field(default_factory=AnalysisOptions, description="how to analyse; the trial is the path's")
 
 
 class AnalysisOut(BaseModel):
@@ -316,12 +308,6 @@ class AnalysisOut(BaseModel):
     params: dict[str, Any]
     created_at: datetime
     job: JobOut | None
-
-
-class SilIn(Strict):
-    v_avg: float = Field(default=THESIS_SIL.v_avg, gt=0, le=30, description="m/s")
-    k_low: float = Field(default=THESIS_SIL.k_low, ge=0, le=1000)
-    k_high: float = Field(default=THESIS_SIL.k_high, ge=0, le=1000)
 
 
 class DiagnosisIn(Strict):
@@ -339,24 +325,11 @@ class DiagnosisOut(BaseModel):
     job: JobOut | None
 
 
-class SensitivityParams(Strict):
-    bicycle_id: Id
-    version: int | None = Field(default=None, ge=1, le=MAX_ID)
-    speeds: list[float] = Field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0], min_length=1, max_length=200)
-    relative_step: float = Field(default=1e-3, gt=0, le=0.1)
-
-
 class SensitivityJob(Strict):
     """Sensitivity of the open-loop weave eigenvalue to every parameter (quick, in the worker)."""
 
     kind: Literal["sensitivity"]
     params: SensitivityParams
-
-
-class MatchSensitivityParams(Strict):
-    bicycle_id: Id
-    version: int | None = Field(default=None, ge=1, le=MAX_ID)
-    options: dict[str, Any] | None = Field(default=None, description="overrides of refbike.sensitivity.job.DEFAULT_OPTIONS")
 
 
 class MatchSensitivityJob(Strict):

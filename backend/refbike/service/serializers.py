@@ -5,10 +5,13 @@ from __future__ import annotations
 from contextlib import contextmanager
 from typing import Any, Iterator
 
+from refbike.service.encoding import shown
+from refbike.service.problems import Problem
 from refbike.store.models import (
     Analysis, ApiToken, Bicycle, BicycleRevision, Design, DesignRevision, Device, DiagnosisRun, GainTable, Job, Push,
     Trial, TrialReview, User,
 )
+from refbike.store.repositories import VersionConflict
 
 
 def user_out(u: User) -> dict[str, Any]:
@@ -83,14 +86,14 @@ def review_out(r: TrialReview) -> dict[str, Any]:
 def job_out(j: Job | None) -> dict[str, Any] | None:
     if j is None:
         return None
-    return {"id": j.id, "kind": j.kind, "params": j.params, "status": j.status, "progress": j.progress,
-            "message": j.message, "cancel_requested": j.cancel_requested, "result": j.result, "error": j.error,
+    return {"id": j.id, "kind": j.kind, "params": shown(j.params or {}), "status": j.status, "progress": j.progress,
+            "message": j.message, "cancel_requested": j.cancel_requested, "result": shown(j.result), "error": shown(j.error),
             "created_at": j.created_at, "started_at": j.started_at, "finished_at": j.finished_at,
             "created_by": j.created_by}
 
 
 def analysis_out(a: Analysis) -> dict[str, Any]:
-    return {"id": a.id, "trial_id": a.trial_id, "params": a.params, "created_at": a.created_at, "job": job_out(a.job)}
+    return {"id": a.id, "trial_id": a.trial_id, "params": shown(a.params or {}), "created_at": a.created_at, "job": job_out(a.job)}
 
 
 def diagnosis_out(d: DiagnosisRun) -> dict[str, Any]:
@@ -100,18 +103,14 @@ def diagnosis_out(d: DiagnosisRun) -> dict[str, Any]:
             "created_at": d.created_at, "job": job_out(d.job)}
 
 
-def conflict_problem(exc: Any) -> Any:
+def conflict_problem(exc: VersionConflict) -> Problem:
     """A 409 problem carrying the current revision (built while its session is still open)."""
-    from refbike.service.problems import Problem
-
     return Problem(409, "Version conflict", f"{exc}; merge your change into it and save again", "base_version",
                    current=revision_out(exc.current))
 
 
 @contextmanager
 def conflicts_as_problems() -> Iterator[None]:
-    from refbike.store.repositories import VersionConflict
-
     try:
         yield
     except VersionConflict as exc:

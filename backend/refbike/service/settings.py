@@ -48,6 +48,12 @@ class Settings(BaseSettings):
     jobs_in_process: bool = True
     jobs_threads: int = Field(default=1, ge=1, le=16)
     jobs_poll_seconds: float = Field(default=0.5, gt=0)
+    #: a running job's lease: its worker renews it every third of this; a job whose lease runs out
+    #: (the worker was killed) is failed or requeued by the next worker or request that looks
+    jobs_lease_seconds: float = Field(default=30.0, ge=0.5, le=3600)
+    #: the Dask scheduler studies run on (``tcp://host:8786``); none: a local cluster of ``dask_workers``
+    dask_scheduler: str | None = Field(default=None, max_length=500)
+    dask_workers: int = Field(default=2, ge=1, le=32)
     max_upload_bytes: int = Field(default=64 * 1024 * 1024, gt=0)
     #: bytes of eigenvalue responses of (immutable) revisions kept per process; 0 turns the cache off
     eigen_cache_bytes: int = Field(default=32 * 1024 * 1024, ge=0)

@@ -278,6 +278,13 @@ class Job(Base):
     result: Mapped[Any] = mapped_column(JSON, nullable=True)
     error: Mapped[Any] = mapped_column(JSON, nullable=True)
     worker: Mapped[str | None] = mapped_column(String(128))
+    #: the worker holds the job until then and renews it while it runs; past it the job is failed or requeued
+    lease_expires_at: Mapped[datetime | None]
+    heartbeat_at: Mapped[datetime | None]
+    #: times a worker claimed the job
+    attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    #: a recording is asked to end and store its trial (``POST /api/recordings/{id}/stop``)
+    stop_requested: Mapped[bool] = mapped_column(Boolean, default=False, server_default="0")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None]
     finished_at: Mapped[datetime | None]

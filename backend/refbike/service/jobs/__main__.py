@@ -18,7 +18,7 @@ def main() -> None:
     settings = Settings()
     logging.basicConfig(level=settings.log_level.upper())
     engine = make_engine(settings.sqlalchemy_url)
-    worker = Worker(make_sessionmaker(engine), settings.jobs_threads, settings.jobs_poll_seconds)
+    worker = Worker(make_sessionmaker(engine), settings.jobs_threads, settings.jobs_poll_seconds, settings=settings)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     worker.start()

@@ -12,6 +12,7 @@ from refbike.diagnosis.report import Cancelled, diagnose
 from refbike.dynamics.controllers import THESIS_SIL
 from refbike.service.design_loading import matching_of
 from refbike.service.encoding import plain
+from refbike.service.job_queue import temp_prefix
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
 from refbike.store.models import DesignRevision, Trial
 from refbike.trials.manifest import load_experiment
@@ -27,7 +28,7 @@ def run(ctx: JobContext) -> Any:
     rev_id = ctx.params.get("design_revision_id")
     if rev_id is None:
         raise JobFailed("a diagnosis needs the design the trials were run with", "design_id")
-    with tempfile.TemporaryDirectory(prefix=f"refbike-job-{ctx.job_id}-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix(ctx.job_id)) as tmp:
         folder = Path(tmp)
         trials = []
         with ctx.sessions() as db:

@@ -24,13 +24,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sqlalchemy import update
+
 from device_bridge.errors import BridgeError, DeviceNack
 from device_bridge.messages import Ack, ControllerMode, Perturb, PerturbationKind, SimSetSpeed
 from device_bridge.push import set_controller
 from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
 from device_bridge.transport import SerialTransport
 from refbike.service.errors import ServiceError
-from refbike.service.job_queue import MAX_DURATION_S, STOP_KEY
+from refbike.service.job_params import MAX_DURATION_S
+from refbike.service.job_queue import temp_prefix
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
 from refbike.service.trial_store import store_trial
 from refbike.store.models import Device, Job
@@ -56,19 +59,17 @@ def _signals(ctx: JobContext) -> tuple[bool, bool]:
     """(cancelled, stop requested) as stored in the job row now."""
     with ctx.sessions() as db:
         job = db.get(Job, ctx.job_id)
-        if job is None:
-            return True, False
-        return bool(job.cancel_requested), bool((job.params or {}).get(STOP_KEY))
+        if job is None or job.status != "running" or (ctx.worker is not None and job.worker != ctx.worker):
+            return True, False  # gone, or released after its lease was lost
+        return bool(job.cancel_requested), bool(job.stop_requested)
 
 
 def _report(ctx: JobContext, seconds: float, rows: int, duration: float | None, note: str = "") -> None:
     with ctx.sessions() as db:
-        job = db.get(Job, ctx.job_id)
-        if job is None:
-            return
-        job.progress = min(seconds / duration, 0.99) if duration else 0.0
-        job.message = f"{seconds:.1f} s recorded, {rows} rows" + (f"; {note}" if note else "")
-        job.result = {"seconds_recorded": round(seconds, 2), "rows": rows, "recording": True}
+        db.execute(update(Job).where(Job.id == ctx.job_id, Job.status == "running").values(
+            progress=min(seconds / duration, 0.99) if duration else 0.0,
+            message=f"{seconds:.1f} s recorded, {rows} rows" + (f"; {note}" if note else ""),
+            result={"seconds_recorded": round(seconds, 2), "rows": rows, "recording": True}))
         db.commit()
 
 
@@ -143,7 +144,7 @@ def run(ctx: JobContext) -> dict[str, Any]:
     filename = trial_file_name(kind, controller, speed, frequency)
     notes: list[str] = []
     stopped_by = "duration"
-    with tempfile.TemporaryDirectory(prefix=f"refbike-job-{ctx.job_id}-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix(ctx.job_id)) as tmp:
         path = Path(tmp) / filename
         link = None
         recorder: Any = None

@@ -7,6 +7,7 @@ from sqlalchemy import select
 
 from refbike.service.auth import allowed
 from refbike.service.deps import CurrentUser, DesignerUser, Reader, SessionDep, TrialsUser
+from refbike.service.job_params import DiagnosisParams
 from refbike.service.job_queue import cancel_job as cancel, get_job as load_job, submit_job
 from refbike.service.problems import Problem
 from refbike.service.schemas import DiagnosisIn, DiagnosisOut, JobIn, JobOut, IdPath
@@ -29,7 +30,7 @@ def list_jobs(_: Reader, db: SessionDep, status: str | None = Query(default=None
 @router.post("/jobs", response_model=JobOut, status_code=202, summary="Start a study: `sensitivity` (weave vs each parameter) or `match_sensitivity` (OAT + Sobol of a design)")
 def create_job(body: JobIn, user: DesignerUser, db: SessionDep) -> dict:
     repo.bicycle_revision(db, body.params.bicycle_id, body.params.version)
-    job = submit_job(db, body.kind, body.params.model_dump(), user.id)
+    job = submit_job(db, body.kind, body.params, user.id)
     db.commit()
     return job_out(job)
 
@@ -53,7 +54,7 @@ def create_diagnosis(body: DiagnosisIn, user: TrialsUser, db: SessionDep) -> dic
     if missing:
         raise Problem(422, "Invalid request", f"no trial {missing[0]}", "trial_ids")
     rev_id = repo.design_revision(db, body.design_id, body.design_version).id
-    params = {"trial_ids": body.trial_ids, "design_revision_id": rev_id, "sil": body.sil.model_dump() if body.sil else None}
+    params = DiagnosisParams(trial_ids=body.trial_ids, design_revision_id=rev_id, sil=body.sil)
     job = submit_job(db, "diagnosis", params, user.id)
     run = DiagnosisRun(design_revision_id=rev_id, trial_ids=list(body.trial_ids), job_id=job.id, created_by=user.id)
     db.add(run)

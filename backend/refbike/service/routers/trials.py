@@ -10,6 +10,7 @@ from fastapi.responses import Response
 from sqlalchemy import select
 
 from refbike.service.deps import Reader, SessionDep, SettingsDep, TrialsUser
+from refbike.service.job_params import AnalysisParams
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
 from refbike.service.trial_store import get_trial as load_trial, store_trial
@@ -82,8 +83,8 @@ def list_reviews(trial_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
              summary="Analyse a trial (weave fit or Bode gains) as a background job")
 def analyse(trial_id: IdPath, body: AnalysisIn, user: TrialsUser, db: SessionDep) -> dict:
     load_trial(db, trial_id)
-    job = submit_job(db, "analysis", {"trial_id": trial_id, **body.params}, user.id)
-    row = Analysis(trial_id=trial_id, job_id=job.id, params=body.params, created_by=user.id)
+    job = submit_job(db, "analysis", AnalysisParams(trial_id=trial_id, **body.params.model_dump()), user.id)
+    row = Analysis(trial_id=trial_id, job_id=job.id, params=body.params.model_dump(mode="json"), created_by=user.id)
     db.add(row)
     db.commit()
     return analysis_out(db.get(Analysis, row.id))
