@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from device_bridge.codes import MessageType, NackCode
+
 __all__ = [
     "BridgeError",
     "ProtocolError",
@@ -76,8 +78,6 @@ class DeviceNack(DeviceError):
     """
 
     def __init__(self, request_type: int, code: int, detail: int = 0) -> None:
-        from device_bridge.messages import MessageType, NackCode
-
         try:
             code_name = NackCode(code).name
         except ValueError:
