@@ -113,6 +113,7 @@ def _partial_files(job_id: int) -> list[str]:
     return glob.glob(f"{tempfile.gettempdir()}/{temp_prefix(job_id)}*")
 
 
+@pytest.mark.own_database  # the worker processes must see the queued jobs
 def test_a_killed_worker_s_jobs_are_failed_or_cancelled_and_free_the_device(env: Env, simbike: str) -> None:
     c, h = env.client, env.h("reviewer")
     dev = c.post("/api/devices", json={"name": "bike", "serial_url": simbike}, headers=env.h("designer")).json()["id"]
