@@ -31,7 +31,7 @@ MANIFEST = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sbw
 THESIS_BEST = {"weave_sil": 0.54, "weave_mm": 0.68, "bode_sil_db": 0.61, "bode_mm_db": 0.52}
 KEYS = ("weave_sil", "weave_mm", "bode_sil_db", "bode_mm_db")
 
-# one in-process diagnosis of a checkout, timed; prints {"seconds", "ratios", "verdict", "label"}
+# one in-process diagnosis of a checkout, timed; prints {"seconds", "cpu", "ratios", "verdict", "label"}
 _TIMED = """
 import json, sys, time
 from refbike.diagnosis.report import diagnose
@@ -39,11 +39,11 @@ from refbike.trials.analysis import analyse_experiment
 from refbike.trials.manifest import load_experiment
 experiment = load_experiment(sys.argv[1])
 analysis = analyse_experiment(experiment)
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 report = diagnose(experiment, analysis)
-seconds = time.perf_counter() - t0
+seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
 nominal, best = report["fit"]["nominal"], report["fit"]["best"]
-print(json.dumps({"seconds": seconds, "verdict": report["verdict"], "label": report["ranking"][0]["label"],
+print(json.dumps({"seconds": seconds, "cpu": cpu, "verdict": report["verdict"], "label": report["ranking"][0]["label"],
                   "ratios": {k: best[k] / nominal[k] for k in nominal}}))
 """
 
@@ -102,7 +102,8 @@ def _against(old: Path, rounds: int) -> None:
     """Alternate fresh processes of the old checkout and this one; ratio per round."""
     here = Path(__file__).resolve().parents[1]
     print(f"in-process diagnosis, this checkout vs {old} ({rounds} rounds, alternating)")
-    ratios = []
+    ratios: list[float] = []
+    cpu_ratios: list[float] = []
     for r in range(rounds):
         out = {}
         for name, tree in (("old", old), ("new", here)):
@@ -110,19 +111,22 @@ def _against(old: Path, rounds: int) -> None:
             load = os.getloadavg()[0]
             run = subprocess.run([sys.executable, "-c", _TIMED, str(MANIFEST)], env=env, capture_output=True, text=True, check=True)
             out[name] = json.loads(run.stdout.strip().splitlines()[-1])
-            print(f"  round {r + 1} {name}: {out[name]['seconds']:.1f} s (load {load:.1f} -> {os.getloadavg()[0]:.1f}), "
+            print(f"  round {r + 1} {name}: {out[name]['seconds']:.1f} s, CPU {out[name]['cpu']:.1f} s "
+                  f"(load {load:.1f} -> {os.getloadavg()[0]:.1f}), "
                   f"{out[name]['verdict']}, {out[name]['label']}", flush=True)
         ratios.append(out["new"]["seconds"] / out["old"]["seconds"])
+        cpu_ratios.append(out["new"]["cpu"] / out["old"]["cpu"])
         diff = max(abs(out["new"]["ratios"][k] - out["old"]["ratios"][k]) for k in KEYS)
-        print(f"  round {r + 1}: new / old time {ratios[-1]:.2f} (target <= 0.5); same verdict "
+        print(f"  round {r + 1}: new / old time {ratios[-1]:.2f} (target <= 0.5), CPU {cpu_ratios[-1]:.2f}; same verdict "
               f"{out['new']['verdict'] == out['old']['verdict']}, same best model {out['new']['label'] == out['old']['label']}, "
               f"largest ratio difference {diff:.4f} (target <= 0.01)", flush=True)
-    print(f"new / old time per round: {', '.join(f'{r:.2f}' for r in ratios)}")
+    print(f"new / old time per round: {', '.join(f'{r:.2f}' for r in ratios)}; "
+          f"CPU time: {', '.join(f'{r:.2f}' for r in cpu_ratios)}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--workers", type=int, nargs="*", default=[1, 2], help="Dask workers to run on (none: skip)")
     parser.add_argument("--against", type=Path, help="another checkout to time side by side (in-process)")
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()

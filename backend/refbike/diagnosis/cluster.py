@@ -16,7 +16,7 @@ from typing import Any, Callable, Sequence
 
 from .observations import Observations
 from .predict import Setting
-from .search import Cancelled, Progress, Task
+from .search import Cancelled, Progress, Task, task_cost
 
 __all__ = ["DaskRunner"]
 
@@ -61,7 +61,9 @@ class DaskRunner:
         if not tasks:
             return []
         self.step(span[0], labels[0])
-        futures = [self.client.submit(_call, fn, *self._data, *task, pure=False) for task in tasks]
+        # the longest first (higher priority runs earlier), so no worker is left alone with one at the end
+        futures = [self.client.submit(_call, fn, *self._data, *task, pure=False, priority=round(10 * task_cost(task)))
+                   for task in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[Any] = [None] * len(futures)
         pending = set(futures)

@@ -126,12 +126,12 @@ def single_components(nominal: ParameterSet, parameters: Sequence[str] | None = 
 def residuals(obs: Observations, pred: Prediction, use_speed: bool) -> NDArray[np.float64]:
     """Standardised residuals (observed - predicted) / scatter, all observations stacked: weave
     sigma and omega, Bode gains, Bode phases, and the logged speed when ``use_speed``."""
-    sc = obs.scatter
+    sc, m = obs.scatter, obs.values
     parts = [
-        (np.array([o.sigma for o in obs.weave]) - pred.sigma) / sc["sigma"],
-        (np.array([o.omega for o in obs.weave]) - pred.omega) / sc["omega"],
-        (np.array([o.lean_rate_db for o in obs.bode]) - pred.lean_rate_db) / sc["bode_db"],
-        (np.array([o.fork_angle_db for o in obs.bode]) - pred.fork_angle_db) / sc["bode_db"],
+        (m["sigma"] - pred.sigma) / sc["sigma"],
+        (m["omega"] - pred.omega) / sc["omega"],
+        (m["lean_rate_db"] - pred.lean_rate_db) / sc["bode_db"],
+        (m["fork_angle_db"] - pred.fork_angle_db) / sc["bode_db"],
     ]
     phases = phase_residuals(obs, pred)
     if phases is not None:  # a window without a measured phase contributes 0

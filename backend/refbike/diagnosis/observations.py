@@ -10,6 +10,7 @@ for Bode gains), so residuals can be standardised without trusting any model.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -102,6 +103,18 @@ class Observations:
 
     def controllers(self) -> list[str]:
         return sorted({o.controller for o in self.weave} | {o.controller for o in self.bode})
+
+    @cached_property
+    def values(self) -> dict[str, NDArray[np.float64]]:
+        """The measured values as arrays (a fit compares them with every prediction): ``sigma``,
+        ``omega`` per weave window, ``lean_rate_db``, ``fork_angle_db``, ``lean_rate_deg``,
+        ``fork_angle_deg`` per Bode window."""
+        w, b = self.weave, self.bode
+        return {"sigma": np.array([o.sigma for o in w], dtype=float), "omega": np.array([o.omega for o in w], dtype=float),
+                "lean_rate_db": np.array([o.lean_rate_db for o in b], dtype=float),
+                "fork_angle_db": np.array([o.fork_angle_db for o in b], dtype=float),
+                "lean_rate_deg": np.array([o.lean_rate_deg for o in b], dtype=float),
+                "fork_angle_deg": np.array([o.fork_angle_deg for o in b], dtype=float)}
 
 
 def _pooled_std(groups: dict[Any, list[float]]) -> float:

@@ -133,8 +133,8 @@ def phase_residuals(obs: Observations, pred: Prediction) -> tuple[NDArray[np.flo
     NaN where a window has no measured phase. None when the prediction carries no phases."""
     if not obs.bode or pred.lean_rate_deg.size != len(obs.bode):
         return None
-    lean = wrap_deg(np.array([o.lean_rate_deg for o in obs.bode]) - pred.lean_rate_deg)
-    fork = wrap_deg(np.array([o.fork_angle_deg for o in obs.bode]) - pred.fork_angle_deg)
+    lean = wrap_deg(obs.values["lean_rate_deg"] - pred.lean_rate_deg)
+    fork = wrap_deg(obs.values["fork_angle_deg"] - pred.fork_angle_deg)
     return lean, fork
 
 

@@ -26,7 +26,7 @@ from .observations import Observations
 from .predict import Setting, estimator_bias, predict
 
 __all__ = ["SIGNIFICANT_BIC", "Cancelled", "Progress", "FitRunner", "SerialRunner", "SearchResult", "search",
-           "speed_evidence", "fit_l4l"]
+           "speed_evidence", "fit_l4l", "task_cost"]
 
 #: a model must lower the BIC by this much to count as an explanation (strong evidence)
 SIGNIFICANT_BIC = 10.0
@@ -95,6 +95,18 @@ class SerialRunner:
             self.step(lo + (hi - lo) * i / max(len(tasks), 1), label)
             out.append(fn(self.setting, self.obs, *task))
         return out
+
+
+def task_cost(task: tuple[Any, ...]) -> float:
+    """A rough relative cost of a fit task (its hypothesis first), so a cluster can start the
+    longest first: parameters to difference, and tyre slip (whose estimator bias is taken from
+    every window) and Coulomb friction (one loop per Bode window) cost more per evaluation."""
+    hyp = task[0] if task and isinstance(task[0], Hypothesis) else None
+    if hyp is None:
+        return 0.0
+    effects = {c.effect for c in hyp.components}
+    return (1.0 + hyp.n_parameters) * (4.0 if "tire_lateral_slip" in effects else 1.0) \
+        * (2.0 if "steer_coulomb_friction" in effects else 1.0)
 
 
 def speed_evidence(obs: Observations) -> bool:
