@@ -384,7 +384,8 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
     table = GainSchedule(grid, F, G)
     out = CompensationDesign(table, comp, notes=notes)
     predicted = predicted_weaves(design, dm, out, grid[(grid >= 1.5) & (grid <= 6.0)], rate_hz=rate_hz, amplitude=amplitude)
-    return CompensationDesign(table, comp, predicted, _uncompensable(dm, predicted), notes)
+    return CompensationDesign(table, comp, predicted,
+                              _uncompensable(design, dm, CompensationDesign(table, comp, predicted), rate_hz, amplitude), notes)
 
 
 def _true_bode(loop: Any, p: Perturbation) -> NDArray[np.float64]:
@@ -463,22 +464,37 @@ def predicted_weaves(design: ModelMatching, dm: DiagnosedModel, comp_design: Com
     return out
 
 
-def _uncompensable(dm: DiagnosedModel, predicted: Mapping[str, Any]) -> list[str]:
-    p = dm.perturbation
-    errs = [e for e in predicted.get("error_compensated", []) if e is not None]
-    worst = f"{100 * max(errs):.1f} %" if errs else "unknown"
+#: the effects no static map inverts, and why
+_WHY = {
+    "control_delay": "no gain can act before the command is computed; the rows were re-designed against the delayed sampled loop",
+    "tire_lateral_slip": "it adds states the firmware does not measure, so it cannot be cancelled, only designed for",
+    "steer_coulomb_friction": "only part of it is cancelled (limit-cycle margin, and the tanh slope the loop must stand at "
+                              "rest); the rest acts like damping that grows as the steer motion gets smaller, so the weave "
+                              "depends on the push's size",
+    "parameter_error": "the lean row of the bike cannot be changed by steer torque; where it differs from the reference's, "
+                       "the weave is matched as closely as the gains allow",
+}
+
+
+def _uncompensable(design: ModelMatching, dm: DiagnosedModel, result: CompensationDesign, rate_hz: float,
+                   amplitude: float) -> list[str]:
+    """One sentence per effect that is not inverted: why, with the remaining weave error (the rows
+    were designed for all effects together, so the error is not split between them)."""
+    errs = [(e, v) for e, v in zip(result.predicted.get("error_compensated", []), result.predicted.get("speeds", [])) if e is not None]
+    if not errs:
+        return []
+    worst, at = max(errs)
     out = []
-    if p.delay > 0:
-        out.append(f"control delay {1000 * p.delay:.3g} ms: no gain can act before the command is computed; the rows were "
-                   f"re-designed against the delayed sampled loop (largest remaining weave error {worst})")
-    if p.tyre is not None:
-        out.append(f"tyre slip (relaxation length {p.tyre[0]:.3g} m): it adds states the firmware does not measure, so it "
-                   f"cannot be cancelled, only designed for (largest remaining weave error {worst})")
-    if p.coulomb > 0:
-        out.append(f"Coulomb friction: only part of it is cancelled (limit-cycle margin); the rest acts like damping "
-                   f"that grows as the steer motion gets smaller, so the weave depends on the push's size")
-    if p.plant_changes:
-        out.append(f"parameter errors ({', '.join(p.plant_changes)}): the lean row of the bike cannot be changed by steer "
-                   f"torque; where it differs from the reference's, the weave is matched as closely as the gains allow "
-                   f"(largest remaining weave error {worst})")
+    model = dm.model()
+    for effect in dm.effects:
+        if effect.name not in _WHY:
+            continue
+        values = ", ".join(f"{k} {v:.4g}" for k, v in effect.parameters.items())
+        extra = ""
+        if effect.name == "steer_coulomb_friction":
+            net = _friction_residual(model, result.compensation, amplitude)
+            extra = (f" (with {result.compensation.coulomb_tau:.3g} N m cancelled, the rest acts at {amplitude:g} rad/s steer "
+                     f"rate like {net:.3g} N m s/rad of damping)")
+        out.append(f"{effect.name} ({values}): {_WHY[effect.name]}{extra}; largest remaining weave error "
+                   f"{100 * worst:.1f} % (at {at:g} m/s)")
     return out
