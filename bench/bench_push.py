@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from device_bridge.push import PushOutcome, push_table
-from device_bridge.table import GainTable
+from device_bridge.table import DeviceImage
 from device_bridge.transport import SerialTransport, wire_time
 
 BAUD = 115200
@@ -28,10 +28,10 @@ REPEATS = 5
 LIMIT = 1.5
 
 
-def _table(seed: int) -> GainTable:
+def _table(seed: int) -> DeviceImage:
     rng = np.random.default_rng(seed)
     speeds = np.linspace(0.5, 8.0, N_ROWS)
-    return GainTable(speeds, rng.normal(0, 20, (N_ROWS, 4)), rng.normal(0, 1, (N_ROWS, 2)))
+    return DeviceImage(speeds, rng.normal(0, 20, (N_ROWS, 4)), rng.normal(0, 1, (N_ROWS, 2)))
 
 
 def main() -> int:

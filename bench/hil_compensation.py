@@ -26,7 +26,7 @@ from device_bridge.messages import Ack, ControllerMode, PerturbationKind, Pertur
 from device_bridge.push import push_table, set_controller
 from device_bridge.simbike.bicycle import default_plant_path
 from device_bridge.simbike.testing import running_simbike
-from device_bridge.table import GainTable as DeviceTable
+from device_bridge.table import DeviceImage as DeviceTable
 from device_bridge.telemetry import FramedTelemetryRecorder
 from device_bridge.transport import SerialTransport
 from refbike.diagnosis.compensate import design_compensation, diagnosed_model

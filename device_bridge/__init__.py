@@ -3,7 +3,7 @@
 - ``framing``, ``messages``: the codec (COBS frames with CRC-32, message layouts), no I/O;
   the protocol is documented in ``device_bridge/PROTOCOL.md``.
 - ``transport``: requests over any pyserial URL with deadlines, bounded retries, reconnects.
-- ``push``: stage, verify, activate a ``GainTable``; returns a ``PushResult`` for the push log.
+- ``push``: stage, verify, activate a ``DeviceImage``; returns a ``PushResult`` for the push log.
 - ``telemetry``: record TELEMETRY frames or the legacy CSV stream into Teensy logs (the log format
   itself is ``refbike.trials``'s: ``teensy_log`` reads it, ``teensy_writer`` writes it).
 - ``simbike``: a simulated bike (``python -m device_bridge.simbike --listen socket://HOST:PORT``).
@@ -39,7 +39,7 @@ from device_bridge.push import (
     rollback,
     set_controller,
 )
-from device_bridge.table import MAX_ROWS, TABLE_SCHEMA_ID, GainTable
+from device_bridge.table import MAX_ROWS, TABLE_SCHEMA_ID, DeviceImage
 from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
 from device_bridge.transport import SerialTransport
 from refbike.trials.teensy_writer import TEENSY_HEADER
@@ -54,7 +54,7 @@ __all__ = [
     "DeviceRebooted",
     "FrameError",
     "FramedTelemetryRecorder",
-    "GainTable",
+    "DeviceImage",
     "LinkError",
     "LinkLost",
     "LinkTimeout",

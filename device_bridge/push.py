@@ -47,7 +47,7 @@ from device_bridge.messages import (
     Verify,
     VerifyReply,
 )
-from device_bridge.table import COMPENSATED_SCHEMA_ID, TABLE_SCHEMA_ID, GainTable
+from device_bridge.table import COMPENSATED_SCHEMA_ID, TABLE_SCHEMA_ID, DeviceImage
 from device_bridge.transport import SerialTransport
 
 __all__ = [
@@ -104,7 +104,7 @@ class PushResult:
     duration_s : float
         Wall-clock duration, s (monotonic clock).
     table_hash : str
-        ``GainTable.content_hash`` of the pushed table.
+        ``DeviceImage.content_hash`` of the pushed table.
     image_crc : int
         CRC-32 of the table image (what the device reports as active when it runs it).
     n_rows : int
@@ -196,7 +196,7 @@ def set_controller(transport: SerialTransport, mode: ControllerMode) -> None:
 class _Push:
     """State of one push in progress (kept out of ``push_table`` to keep each step short)."""
 
-    def __init__(self, transport: SerialTransport, table: GainTable, progress: ProgressCallback | None, chunk_size: int, window: int) -> None:
+    def __init__(self, transport: SerialTransport, table: DeviceImage, progress: ProgressCallback | None, chunk_size: int, window: int) -> None:
         self.transport = transport
         self.image = table.to_image()
         self.crc = crc32(self.image)
@@ -304,7 +304,7 @@ class _Push:
 
 def push_table(
     transport: SerialTransport,
-    table: GainTable,
+    table: DeviceImage,
     *,
     who: str,
     progress: ProgressCallback | None = None,
@@ -317,7 +317,7 @@ def push_table(
     Parameters
     ----------
     transport : SerialTransport
-    table : GainTable
+    table : DeviceImage
     who : str
         Recorded in the result (user name or process).
     progress : callable, optional

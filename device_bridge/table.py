@@ -38,7 +38,7 @@ __all__ = [
     "ROW_FLOATS",
     "ROW_BYTES",
     "MAX_ROWS",
-    "GainTable",
+    "DeviceImage",
     "validate_image",
 ]
 
@@ -85,7 +85,7 @@ def _as_float32(name: str, values: ArrayLike, shape: tuple[int, ...]) -> NDArray
 
 
 @dataclass(frozen=True, eq=False)
-class GainTable:
+class DeviceImage:
     """A gain table, rounded to the float32 values the firmware will run.
 
     Parameters
@@ -132,7 +132,7 @@ class GainTable:
             object.__setattr__(self, "compensation", block)
 
     @classmethod
-    def with_compensation(cls, speeds: ArrayLike, F: ArrayLike, G: ArrayLike, **block: float) -> GainTable:
+    def with_compensation(cls, speeds: ArrayLike, F: ArrayLike, G: ArrayLike, **block: float) -> DeviceImage:
         """A compensated table from named entries (:data:`COMPENSATION_FIELDS`; absent = identity)."""
         unknown = set(block) - set(COMPENSATION_FIELDS)
         if unknown:
@@ -141,7 +141,7 @@ class GainTable:
         return cls(speeds, F, G, np.array(values))
 
     @classmethod
-    def from_contract(cls, doc: Any) -> GainTable:
+    def from_contract(cls, doc: Any) -> DeviceImage:
         """From the gain-table JSON of contract section 5 (``speeds``, ``F_total``, ``G``, optional
         ``compensation``; other keys such as ``source`` or ``predicted`` are ignored).
 
@@ -198,7 +198,7 @@ class GainTable:
         return image
 
     @classmethod
-    def from_image(cls, image: bytes) -> GainTable:
+    def from_image(cls, image: bytes) -> DeviceImage:
         """Parse a table image (the inverse of ``to_image``).
 
         Raises
@@ -250,7 +250,7 @@ class GainTable:
         return float(min(max(torque, -motor_limit), motor_limit))
 
     def __eq__(self, other: Any) -> bool:
-        if not isinstance(other, GainTable):
+        if not isinstance(other, DeviceImage):
             return NotImplemented
         return self.to_image() == other.to_image()
 
@@ -259,7 +259,7 @@ class GainTable:
 
     def __repr__(self) -> str:
         return (
-            f"GainTable(n_rows={self.n_rows}, speeds={float(self.speeds[0]):g}.."
+            f"DeviceImage(n_rows={self.n_rows}, speeds={float(self.speeds[0]):g}.."
             f"{float(self.speeds[-1]):g} m/s, schema={self.schema_id}, hash={self.content_hash[:12]})"
         )
 
@@ -267,7 +267,7 @@ class GainTable:
 def validate_image(image: bytes) -> str | None:
     """Check a staged image the way the firmware does; return the reason it is invalid, or None."""
     try:
-        GainTable.from_image(image)
+        DeviceImage.from_image(image)
     except TableError as exc:
         return str(exc)
     return None

@@ -15,7 +15,7 @@ them with g++ on the host. Line format (hex is lowercase, ``-`` stands for no by
     ctable N CRC IMAGE               a compensated (schema 2) image of N rows and its CRC-32
     command VM X1 X2 X3 X4 THAND LIMIT T
                                      the firmware law's command (N m) of the last compensated
-                                     table, to be matched to 1e-9 (``GainTable.fork_torque``)
+                                     table, to be matched to 1e-9 (``DeviceImage.fork_torque``)
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from device_bridge.messages import (
     Verify,
     encode_message,
 )
-from device_bridge.table import GainTable
+from device_bridge.table import DeviceImage
 
 __all__ = ["generate_vectors", "vector_table", "vector_compensated_table", "command_probes", "write_vectors"]
 
@@ -45,19 +45,19 @@ def _hex(data: bytes) -> str:
     return data.hex() if data else "-"
 
 
-def vector_table(n_rows: int = 12, seed: int = 4) -> GainTable:
+def vector_table(n_rows: int = 12, seed: int = 4) -> DeviceImage:
     """A deterministic table resembling model-matching gains (N m/rad, N m s/rad)."""
     rng = np.random.default_rng(seed)
     speeds = np.linspace(1.0, 6.5, n_rows)
     F = np.column_stack([-30 + 4 * speeds, 10 - speeds, -5 / speeds, rng.normal(0, 0.5, n_rows)])
     G = np.column_stack([rng.normal(0, 0.1, n_rows), 0.8 + 0.02 * speeds])
-    return GainTable(speeds, F, G)
+    return DeviceImage(speeds, F, G)
 
 
-def vector_compensated_table(n_rows: int = 10, seed: int = 5) -> GainTable:
+def vector_compensated_table(n_rows: int = 10, seed: int = 5) -> DeviceImage:
     """A deterministic compensated table: every entry of the block away from its identity."""
     plain = vector_table(n_rows, seed)
-    return GainTable.with_compensation(plain.speeds, plain.F, plain.G, fork_encoder_scale=0.82, lean_rate_gyro_scale=1.05,
+    return DeviceImage.with_compensation(plain.speeds, plain.F, plain.G, fork_encoder_scale=0.82, lean_rate_gyro_scale=1.05,
                                        speed_slope=1.062, speed_offset=-0.12, motor_torque_gain=0.9,
                                        steer_viscous_friction=0.3, coulomb_tau=0.2, coulomb_width=0.05)
 

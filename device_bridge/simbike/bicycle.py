@@ -1,7 +1,7 @@
 """The simulated bicycle: the linear Whipple plant sampled at 100 Hz with zero-order hold.
 
 Off (``ControllerMode.SIL``): T_delta = T_sil + T_hand (the hand torque passes one to one).
-On (``ControllerMode.TABLE``): the firmware law of the active gain table (``GainTable.fork_torque``:
+On (``ControllerMode.TABLE``): the firmware law of the active gain table (``DeviceImage.fork_torque``:
 F(v) . x + G(v)[1] T_hand, with the compensation block when the table has one).
 T_sil = k_low (v_avg - v) phidot for v < v_avg, k_high (v - v_avg) phi otherwise. As on the
 bike, the controller's fork rate is the backward difference of the measured fork angle and the
@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from device_bridge.messages import ControllerMode
-from device_bridge.table import GainTable
+from device_bridge.table import DeviceImage
 from refbike.dynamics.controllers import THESIS_SIL
 
 __all__ = ["SilGains", "SimulatedBicycle", "default_plant_path"]
@@ -175,7 +175,7 @@ class SimulatedBicycle:
             self._discrete[key] = (A, B, phi[:n, :n], phi[:n, n:])
         return self._discrete[key]
 
-    def step(self, mode: ControllerMode, table: GainTable | None) -> tuple[float, ...]:
+    def step(self, mode: ControllerMode, table: DeviceImage | None) -> tuple[float, ...]:
         """Run one loop: sense, command, log, advance by one sample.
 
         Returns

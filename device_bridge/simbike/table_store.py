@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from device_bridge.framing import crc32
 from device_bridge.messages import NackCode, StagingState
-from device_bridge.table import MAX_ROWS, SUPPORTED_SCHEMA_IDS, GainTable, image_schema, validate_image
+from device_bridge.table import MAX_ROWS, SUPPORTED_SCHEMA_IDS, DeviceImage, image_schema, validate_image
 
 __all__ = ["StoreRefusal", "StoredTable", "TableStore"]
 
@@ -32,7 +32,7 @@ class StoredTable:
 
     image: bytes
     crc: int
-    table: GainTable
+    table: DeviceImage
 
 
 @dataclass
@@ -110,7 +110,7 @@ class TableStore:
         if image_crc != self.declared_crc:
             raise StoreRefusal(NackCode.CRC_MISMATCH, self.declared_crc)
         image = bytes(self.staging)
-        new = StoredTable(image, self.declared_crc, GainTable.from_image(image))
+        new = StoredTable(image, self.declared_crc, DeviceImage.from_image(image))
         self.previous, self.active = self.active, new  # the atomic swap
         self.activations.append(image)
         self.last_activated_transfer = transfer_id

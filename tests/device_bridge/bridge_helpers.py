@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from device_bridge.table import GainTable
+from device_bridge.table import DeviceImage
 
 
-def random_table(rng: np.random.Generator, n_rows: int) -> GainTable:
+def random_table(rng: np.random.Generator, n_rows: int) -> DeviceImage:
     """A valid table with random gains (speeds strictly increasing from 0.5 m/s)."""
     speeds = 0.5 + np.cumsum(rng.uniform(0.05, 1.0, n_rows))
-    return GainTable(speeds, rng.normal(0.0, 20.0, (n_rows, 4)), rng.normal(0.0, 1.0, (n_rows, 2)))
+    return DeviceImage(speeds, rng.normal(0.0, 20.0, (n_rows, 4)), rng.normal(0.0, 1.0, (n_rows, 2)))

@@ -15,7 +15,7 @@ from device_bridge.messages import NackCode, Rollback, StatusReply, StatusReques
 from device_bridge.push import PushOutcome, PushProgress, connect, push_table, read_status, rollback
 from device_bridge.simbike import BikeServer, SimulatedFirmware
 from device_bridge.simbike.table_store import TableStore
-from device_bridge.table import GainTable
+from device_bridge.table import DeviceImage
 from device_bridge.transport import SerialTransport
 
 
@@ -89,9 +89,9 @@ def test_schema_mismatch_is_refused_before_anything_is_staged(bike_server: BikeS
     assert bike_server.firmware.store.active is None and bike_server.firmware.store.transfer_id == 0
 
 
-def _compensated(rng) -> GainTable:
+def _compensated(rng) -> DeviceImage:
     plain = random_table(rng, 5)
-    return GainTable.with_compensation(plain.speeds, plain.F, plain.G, fork_encoder_scale=0.82, motor_torque_gain=0.9,
+    return DeviceImage.with_compensation(plain.speeds, plain.F, plain.G, fork_encoder_scale=0.82, motor_torque_gain=0.9,
                                        coulomb_tau=0.2, coulomb_width=0.5)
 
 

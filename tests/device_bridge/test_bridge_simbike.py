@@ -15,7 +15,7 @@ import pytest
 from device_bridge.messages import ControllerMode, PerturbationKind, Perturb, Ack, SimSetSpeed
 from device_bridge.push import push_table, read_status, set_controller
 from device_bridge.simbike import BikeServer, SilGains, SimulatedBicycle, SimulatedFirmware, default_plant_path
-from device_bridge.table import GainTable
+from device_bridge.table import DeviceImage
 from device_bridge.transport import SerialTransport
 
 SHARED_PLANT = Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-thesis-2024" / "plant.json"
@@ -23,11 +23,11 @@ SHARED_PLANT = Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-th
 BRIEF_WEAVE = {1.5: -3.389 + 5.527j, 2.0: -2.770 + 7.216j, 3.0: -2.445 + 8.997j, 4.0: -2.194 + 9.614j, 5.0: -1.911 + 9.412j}
 
 
-def _sil_table(speeds: np.ndarray, sil: SilGains = SilGains()) -> GainTable:
+def _sil_table(speeds: np.ndarray, sil: SilGains = SilGains()) -> DeviceImage:
     """A gain table that reproduces the SIL controller below v_avg (feedback on phidot only)."""
     F = np.zeros((len(speeds), 4))
     F[:, 2] = sil.k_low * (sil.v_avg - speeds)
-    return GainTable(speeds, F, np.column_stack([np.zeros(len(speeds)), np.ones(len(speeds))]))
+    return DeviceImage(speeds, F, np.column_stack([np.zeros(len(speeds)), np.ones(len(speeds))]))
 
 
 def _closed_loop_weave(bicycle: SimulatedBicycle, speed: float) -> complex:
@@ -65,7 +65,7 @@ def test_table_mode_with_sil_gains_reproduces_sil_mode_and_uses_the_table() -> N
     # a table with no feedback makes the same bike diverge (it is unstable below the weave speed)
     bicycle = SimulatedBicycle(speed=3.0)
     bicycle.impulse(4.0, 0.1)
-    free = GainTable([1.0, 6.0], np.zeros((2, 4)), np.zeros((2, 2)))
+    free = DeviceImage([1.0, 6.0], np.zeros((2, 4)), np.zeros((2, 2)))
     rows = np.array([bicycle.step(ControllerMode.TABLE, free) for _ in range(300)])
     assert np.abs(rows[-50:, 3]).max() > np.abs(rows[:60, 3]).max()
 

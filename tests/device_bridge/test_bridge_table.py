@@ -1,4 +1,4 @@
-"""GainTable: validation, canonical image and hash, interpolation by measured speed."""
+"""DeviceImage: validation, canonical image and hash, interpolation by measured speed."""
 
 from __future__ import annotations
 
@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from device_bridge.errors import TableError
-from device_bridge.table import MAX_ROWS, ROW_BYTES, GainTable, validate_image
+from device_bridge.table import MAX_ROWS, ROW_BYTES, DeviceImage, validate_image
 
 
-def _table() -> GainTable:
+def _table() -> DeviceImage:
     speeds = [1.0, 2.0, 4.0]
     F = [[1.0, 2.0, 3.0, 4.0], [3.0, 2.0, 1.0, 0.0], [-1.0, 0.0, 1.0, 2.0]]
     G = [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
-    return GainTable(speeds, F, G)
+    return DeviceImage(speeds, F, G)
 
 
 def test_image_round_trip_and_layout() -> None:
@@ -21,7 +21,7 @@ def test_image_round_trip_and_layout() -> None:
     image = table.to_image()
     assert len(image) == 3 * ROW_BYTES
     assert np.frombuffer(image[:28], "<f4").tolist() == [1.0, 1.0, 2.0, 3.0, 4.0, 0.0, 1.0]
-    assert GainTable.from_image(image) == table
+    assert DeviceImage.from_image(image) == table
 
 
 def test_content_hash_is_stable_and_sensitive() -> None:
@@ -29,9 +29,9 @@ def test_content_hash_is_stable_and_sensitive() -> None:
     assert table.content_hash == _table().content_hash and len(table.content_hash) == 64
     F = np.array(table.F, dtype=float)
     F[1, 2] += 1e-3
-    assert GainTable(table.speeds, F, table.G).content_hash != table.content_hash
+    assert DeviceImage(table.speeds, F, table.G).content_hash != table.content_hash
     # values that round to the same float32 are the same table
-    assert GainTable(np.array(table.speeds, float) + 1e-12, table.F, table.G) == table
+    assert DeviceImage(np.array(table.speeds, float) + 1e-12, table.F, table.G) == table
 
 
 @pytest.mark.parametrize(
@@ -48,7 +48,7 @@ def test_content_hash_is_stable_and_sensitive() -> None:
 )
 def test_invalid_tables_are_refused(speeds, F, G, match: str) -> None:
     with pytest.raises(TableError, match=match):
-        GainTable(speeds, F, G)
+        DeviceImage(speeds, F, G)
 
 
 def test_validate_image_reports_the_reason() -> None:
@@ -85,13 +85,13 @@ def test_compensated_image_round_trips_and_keeps_its_block() -> None:
                             "motor_torque_gain": 0.9, "steer_viscous_friction": 0.3,
                             "steer_coulomb_friction": {"tau": 0.2, "width": 0.05}},
            "source": {"design": "thesis reference"}}
-    table = GainTable.from_contract(doc)
+    table = DeviceImage.from_contract(doc)
     image = table.to_image()
     assert len(image) == 3 * ROW_BYTES + COMPENSATION_BYTES and image_schema(3, len(image)) == 2
-    back = GainTable.from_image(image)
+    back = DeviceImage.from_image(image)
     assert back == table and back.schema_id == 2
     np.testing.assert_array_equal(back.compensation, table.compensation)
-    plain = GainTable.from_contract({k: doc[k] for k in ("speeds", "F_total", "G")})
+    plain = DeviceImage.from_contract({k: doc[k] for k in ("speeds", "F_total", "G")})
     assert plain.schema_id == 1 and plain.content_hash != table.content_hash
     # the law divides by the motor factor and the sensor scales
     x = np.array([0.0, 0.082, 0.0, 0.0])  # measured fork angle 0.082 rad = 0.1 rad true
@@ -103,4 +103,4 @@ def test_compensated_image_round_trips_and_keeps_its_block() -> None:
 def test_bad_compensation_blocks_are_refused(block, needle) -> None:
     doc = {"speeds": [1.0, 2.0], "F_total": [[0.0] * 4] * 2, "G": [[0.0, 1.0]] * 2, "compensation": block}
     with pytest.raises(TableError, match=needle):
-        GainTable.from_contract(doc)
+        DeviceImage.from_contract(doc)

@@ -38,7 +38,7 @@ def _device(env: Env, url: str) -> int:
 
 def test_record_an_impulse_trial_from_the_simulated_bike(env: Env, simbike: str) -> None:
     from refbike.service.trial_store import read_trial
-    from refbike.store.models import Trial
+    from refbike.store.models import StoredTrial
     from refbike.trials.analysis import analyse_recording
 
     c, h = env.client, env.h("reviewer")
@@ -61,7 +61,7 @@ def test_record_an_impulse_trial_from_the_simulated_bike(env: Env, simbike: str)
     assert len(lines[0].split(",")) == 13 and all(len(line.split(",")) == 13 for line in lines[1:])
     assert content.headers["X-Content-SHA256"] == res["sha256"]
     with env.sessions()() as db:
-        rec = read_trial(db.get(Trial, res["trial_id"]))
+        rec = read_trial(db.get(StoredTrial, res["trial_id"]))
     analysis = analyse_recording(rec, file=trial["filename"]).as_dict()
     omegas = [w.get("omega") or w.get("omega_rad_s") for w in analysis["weave"]]
     if not omegas:
@@ -119,7 +119,7 @@ def test_record_the_legacy_csv_stream(env: Env, csv_simbike: str) -> None:
 
 def test_record_a_sine_trial(env: Env, simbike: str) -> None:
     from refbike.service.trial_store import read_trial
-    from refbike.store.models import Trial
+    from refbike.store.models import StoredTrial
     from refbike.trials.analysis import analyse_recording
 
     c, h = env.client, env.h("reviewer")
@@ -132,7 +132,7 @@ def test_record_a_sine_trial(env: Env, simbike: str) -> None:
     trial = c.get(f"/api/trials/{job['result']['trial_id']}", headers=h).json()
     assert trial["filename"] == "bode_normal_4mps_1.0Hz.log" and trial["frequency_hz"] == 1.0
     with env.sessions()() as db:
-        rec = read_trial(db.get(Trial, trial["id"]))
+        rec = read_trial(db.get(StoredTrial, trial["id"]))
     bode = analyse_recording(rec, file=trial["filename"]).as_dict()["bode"]
     assert bode, "no sine segment found"
 

@@ -8,8 +8,8 @@ from typing import Any, Iterator
 from refbike.service.encoding import shown
 from refbike.service.problems import Problem
 from refbike.store.models import (
-    Analysis, ApiToken, Bicycle, BicycleRevision, Design, DesignRevision, Device, DiagnosisRun, GainTable, Job, Push,
-    Trial, TrialReview, User,
+    Analysis, ApiToken, Bicycle, BicycleRevision, Design, DesignRevision, Device, DiagnosisRun, Job, Push, StoredGainTable,
+    StoredTrial, TrialReview, User,
 )
 from refbike.store.repositories import VersionConflict
 
@@ -53,7 +53,7 @@ def revision_out(r: Any) -> dict[str, Any]:
     return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in out.items()}
 
 
-def gain_table_out(g: GainTable) -> dict[str, Any]:
+def gain_table_out(g: StoredGainTable) -> dict[str, Any]:
     dr = g.design_revision
     return {"id": g.id, "name": g.name, "content_hash": g.content_hash,
             "design_revision": {"design_id": dr.design_id, "version": dr.version} if dr is not None else None,
@@ -72,7 +72,7 @@ def push_out(p: Push, job_id: int | None = None) -> dict[str, Any]:
             "job_id": job_id}
 
 
-def trial_out(t: Trial) -> dict[str, Any]:
+def trial_out(t: StoredTrial) -> dict[str, Any]:
     return {"id": t.id, "filename": t.filename, "sha256": t.sha256, "size": t.size, "kind": t.kind,
             "controller": t.controller, "speed_mps": t.speed_mps, "frequency_hz": t.frequency_hz, "meta": t.meta,
             "review_status": t.review_status, "created_at": t.created_at, "created_by": t.created_by}

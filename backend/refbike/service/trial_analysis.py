@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 
 from refbike.service.errors import Invalid
 from refbike.service.trial_store import read_trial
-from refbike.store.models import Trial, TrialWindows, User
+from refbike.store.models import StoredTrial, TrialWindows, User
 from refbike.trials.analysis import TrialAnalysis, analyse_recording
 from refbike.trials.recording import Recording
 from refbike.trials.segmentation import segment_recording
@@ -49,16 +49,16 @@ def _cached(key: Hashable, make: Callable[[], Any]) -> Any:
     return value
 
 
-def _trial_key(trial: Trial) -> tuple:
+def _trial_key(trial: StoredTrial) -> tuple:
     return (trial.sha256, trial.kind, trial.controller, trial.speed_mps, trial.frequency_hz)
 
 
-def cached_recording(trial: Trial) -> Recording:
+def cached_recording(trial: StoredTrial) -> Recording:
     """The trial read as a recording (cached)."""
     return _cached(("rec", *_trial_key(trial)), lambda: read_trial(trial))
 
 
-def analysable_recording(trial: Trial) -> Recording:
+def analysable_recording(trial: StoredTrial) -> Recording:
     """The recording of a trial that windows can be set on; :class:`Invalid` (field ``trial_id``) otherwise."""
     if trial.kind not in ("impulse", "sine"):
         raise Invalid(f"{trial.filename}: trial kind unknown; windows need a kind", "trial_id", "Trial not analysable")
@@ -77,7 +77,7 @@ def build_windows(rec: Recording, pairs: Sequence[tuple[int, int]]) -> list[Wind
             else Window(a, b, kind, source="manual", note="drawn by hand") for i, (a, b) in enumerate(pairs)]
 
 
-def cached_analysis(trial: Trial, rec: Recording, pairs: Sequence[tuple[int, int]] | None, method: str) -> TrialAnalysis:
+def cached_analysis(trial: StoredTrial, rec: Recording, pairs: Sequence[tuple[int, int]] | None, method: str) -> TrialAnalysis:
     """Weave fit (impulse trial) or Bode gains (sine trial) over ``pairs`` (``None``: detected windows), cached.
 
     Raises
@@ -119,7 +119,7 @@ def windows_listing(db: Session, trial_id: int) -> dict[str, Any]:
     return {"trial_id": trial_id, "current": history[-1] if history else None, "history": history}
 
 
-def save_windows(db: Session, trial: Trial, windows: Sequence[tuple[int, int]] | None, comment: str,
+def save_windows(db: Session, trial: StoredTrial, windows: Sequence[tuple[int, int]] | None, comment: str,
                  user_id: int | None) -> None:
     """Keep an adjustment (a new row, committed) after checking the analysis can use it.
 

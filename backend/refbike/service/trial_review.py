@@ -18,7 +18,7 @@ from refbike.service.encoding import plain
 from refbike.service.errors import Invalid
 from refbike.service.trial_analysis import MAX_WINDOWS, cached_analysis, cached_recording, stored_windows, windows_out
 from refbike.service.trial_store import get_trial
-from refbike.store.models import Trial
+from refbike.store.models import StoredTrial
 from refbike.trials.recording import Recording
 from refbike.trials.weave_fit import weave_model
 
@@ -64,7 +64,7 @@ def fitted_curves(rec: Recording, kind: str, entries: Sequence[dict[str, Any]], 
     return curves
 
 
-def _refused(trial: Trial, exc: Exception) -> Invalid:
+def _refused(trial: StoredTrial, exc: Exception) -> Invalid:
     return Invalid(f"{trial.filename}: {exc}", "trial_id", "Trial not analysable")
 
 
@@ -93,7 +93,7 @@ def trial_series(db: Session, trial_id: int, windows: str | None, method: str) -
 
 def review_markers(db: Session, trial_ids: Sequence[int] | None, method: str) -> dict[str, Any]:
     """Identified weave eigenvalues and Bode gains of trials (every trial when ``trial_ids`` is None)."""
-    rows = [get_trial(db, i) for i in trial_ids] if trial_ids else list(db.scalars(select(Trial).order_by(Trial.id)))
+    rows = [get_trial(db, i) for i in trial_ids] if trial_ids else list(db.scalars(select(StoredTrial).order_by(StoredTrial.id)))
     weave, bode, skipped = [], [], []
     for trial in rows:
         if trial.kind not in ("impulse", "sine"):

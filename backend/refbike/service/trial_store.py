@@ -14,7 +14,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from refbike.service.errors import Conflict, Invalid, NotFound
-from refbike.store.models import Trial
+from refbike.store.models import StoredTrial
 from refbike.trials.errors import RecordingError
 from refbike.trials.reader import read_recording, scan_recording
 from refbike.trials.recording import Recording, TrialMetadata
@@ -22,9 +22,9 @@ from refbike.trials.recording import Recording, TrialMetadata
 __all__ = ["get_trial", "parse_trial", "store_trial", "read_trial", "existing_trial_id"]
 
 
-def get_trial(db: Session, trial_id: int) -> Trial:
+def get_trial(db: Session, trial_id: int) -> StoredTrial:
     """The stored trial ``trial_id``; :class:`NotFound` (404) when there is none."""
-    row = db.get(Trial, trial_id)
+    row = db.get(StoredTrial, trial_id)
     if row is None:
         raise NotFound(f"no trial {trial_id}", "trial_id")
     return row
@@ -58,12 +58,12 @@ def parse_trial(content: bytes, filename: str, kind: str | None, controller: str
 
 def existing_trial_id(db: Session, digest: str) -> int | None:
     """The id of the trial holding the bytes with sha256 ``digest``, if stored."""
-    return db.scalar(select(Trial.id).where(Trial.sha256 == digest))
+    return db.scalar(select(StoredTrial.id).where(StoredTrial.sha256 == digest))
 
 
 def store_trial(db: Session, content: bytes, filename: str, user_id: int | None, *, kind: str | None = None,
                 controller: str | None = None, speed_mps: float | None = None, frequency_hz: float | None = None,
-                extra_meta: dict[str, Any] | None = None) -> Trial:
+                extra_meta: dict[str, Any] | None = None) -> StoredTrial:
     """Parse and insert a recording (committed).
 
     Raises
@@ -80,7 +80,7 @@ def store_trial(db: Session, content: bytes, filename: str, user_id: int | None,
     meta = parse_trial(content, filename, kind, controller, speed_mps, frequency_hz)
     meta.update(extra_meta or {})
     m = meta["metadata"]
-    row = Trial(filename=filename, content=content, sha256=digest, size=len(content), kind=m["kind"],
+    row = StoredTrial(filename=filename, content=content, sha256=digest, size=len(content), kind=m["kind"],
                 controller=m["controller"], speed_mps=m["speed_mps"], frequency_hz=m["frequency_hz"], meta=meta,
                 review_status="pending", created_by=user_id)
     db.add(row)
@@ -88,7 +88,7 @@ def store_trial(db: Session, content: bytes, filename: str, user_id: int | None,
     return row
 
 
-def read_trial(trial: Trial) -> Recording:
+def read_trial(trial: StoredTrial) -> Recording:
     """The stored bytes of ``trial`` read as a recording with its stored metadata."""
     meta = TrialMetadata(kind=trial.kind, controller=trial.controller, speed_mps=trial.speed_mps,
                          frequency_hz=trial.frequency_hz, source="form")

@@ -29,8 +29,8 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 __all__ = [
     "Base", "utcnow", "User", "AuthSession", "ApiToken", "LoginFailure", "AuditEvent",
-    "Bicycle", "BicycleRevision", "Design", "DesignRevision", "GainTable", "Device", "Push",
-    "Trial", "TrialReview", "Analysis", "DiagnosisRun", "Job", "ROLES", "TrialWindows",
+    "Bicycle", "BicycleRevision", "Design", "DesignRevision", "StoredGainTable", "Device", "Push",
+    "StoredTrial", "TrialReview", "Analysis", "DiagnosisRun", "Job", "ROLES", "TrialWindows",
 ]
 
 #: roles, most to least privileged
@@ -190,7 +190,7 @@ class DesignRevision(Base):
     plant_revision: Mapped[BicycleRevision] = relationship(lazy="joined")
 
 
-class GainTable(Base):
+class StoredGainTable(Base):
     """An immutable gain table: a speed grid with F_total (n, 4) and G (n, 2)."""
 
     __tablename__ = "gain_tables"
@@ -234,7 +234,7 @@ class Push(Base):
     detail: Mapped[str] = mapped_column(Text, default="")
 
 
-class Trial(Base):
+class StoredTrial(Base):
     """An uploaded recording, its bytes kept verbatim with their sha256."""
 
     __tablename__ = "trials"

@@ -14,7 +14,7 @@ from refbike.service.design_loading import matching_of
 from refbike.service.encoding import plain
 from refbike.service.job_queue import temp_prefix
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
-from refbike.store.models import DesignRevision, Trial
+from refbike.store.models import DesignRevision, StoredTrial
 from refbike.trials.manifest import load_experiment
 
 __all__ = ["run", "DEFAULT_SIL"]
@@ -38,7 +38,7 @@ def run(ctx: JobContext) -> Any:
             plant = dict(rev.plant_revision.document)
             matching = matching_of(rev)
             for tid in ctx.params["trial_ids"]:
-                t = db.get(Trial, tid)
+                t = db.get(StoredTrial, tid)
                 if t is None:
                     raise JobFailed(f"no trial {tid}", "trial_ids")
                 missing = [k for k in ("kind", "controller", "speed_mps") if getattr(t, k) is None]

@@ -7,11 +7,11 @@ from typing import Any
 import numpy as np
 
 from device_bridge.push import PushOutcome, push_table
-from device_bridge.table import GainTable as DeviceTable
+from device_bridge.table import DeviceImage
 from device_bridge.transport import SerialTransport
 from refbike.service.encoding import plain
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
-from refbike.store.models import Device, GainTable, Push, User, utcnow
+from refbike.store.models import Device, Push, StoredGainTable, User, utcnow
 
 __all__ = ["run"]
 
@@ -22,13 +22,13 @@ def run(ctx: JobContext) -> dict[str, Any]:
         row = db.get(Push, ctx.params["push_id"])
         if row is None:
             raise JobFailed(f"no push {ctx.params['push_id']}", "push_id")
-        device, table = db.get(Device, row.device_id), db.get(GainTable, row.gain_table_id)
+        device, table = db.get(Device, row.device_id), db.get(StoredGainTable, row.gain_table_id)
         user = db.get(User, row.user_id) if row.user_id else None
         serial_url, who = device.serial_url, user.username if user else "refbike"
         speeds, F, G = table.speeds, table.F_total, table.G
     result: Any = None
     try:
-        image = DeviceTable(np.asarray(speeds), np.asarray(F), np.asarray(G))
+        image = DeviceImage(np.asarray(speeds), np.asarray(F), np.asarray(G))
         with SerialTransport(serial_url) as transport:
             result = push_table(transport, image, who=who, progress=lambda p: ctx.progress(0.05 + 0.9 * p.fraction, p.stage))
         outcome = {PushOutcome.ACTIVATED: "succeeded", PushOutcome.UNCONFIRMED: "unconfirmed"}.get(result.outcome, "failed")

@@ -14,7 +14,7 @@ from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
 from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, PushIn, PushOut, IdPath
 from refbike.service.serializers import device_out, push_out
-from refbike.store.models import AuditEvent, Device, GainTable, Job, Push
+from refbike.store.models import AuditEvent, Device, Job, Push, StoredGainTable
 
 router = APIRouter(tags=["devices"])
 
@@ -74,7 +74,7 @@ def create_push(device_id: IdPath, body: PushIn, user: PusherUser, db: SessionDe
     device = _device(db, device_id)
     if device.retired:
         raise Problem(409, "Conflict", f"device {device_id} is retired", "device_id")
-    table = db.get(GainTable, body.gain_table_id)
+    table = db.get(StoredGainTable, body.gain_table_id)
     if table is None:
         raise Problem(422, "Invalid request", f"no gain table {body.gain_table_id}", "gain_table_id")
     if body.confirm_device != device.name:
@@ -91,7 +91,7 @@ def create_push(device_id: IdPath, body: PushIn, user: PusherUser, db: SessionDe
     return push_out(push, job.id)
 
 
-def _safety_gate(db, device_id: int, table: GainTable, user_id: int) -> None:
+def _safety_gate(db, device_id: int, table: StoredGainTable, user_id: int) -> None:
     """Refuse (and log) a push whose table fails the safety gate or cannot be checked."""
     if table.design_revision is None:
         failures = ["the safety gate needs the design the table was computed from; store it with its design"]

@@ -16,7 +16,7 @@ from refbike.service.problems import Problem
 from refbike.service.schemas import GainTableFromDesignIn, GainTableIn, GainTableOut, IdPath
 from refbike.service.serializers import gain_table_out
 from refbike.store import repositories as repo
-from refbike.store.models import GainTable
+from refbike.store.models import StoredGainTable
 from refbike.store.repositories import NotFound
 
 router = APIRouter(prefix="/gain-tables", tags=["gain tables"])
@@ -38,7 +38,7 @@ def _validate(body: GainTableIn) -> None:
 
 @router.get("", response_model=list[GainTableOut], summary="List gain tables")
 def list_tables(_: Reader, db: SessionDep) -> list[dict]:
-    return [gain_table_out(g) for g in db.scalars(select(GainTable).order_by(GainTable.id))]
+    return [gain_table_out(g) for g in db.scalars(select(StoredGainTable).order_by(StoredGainTable.id))]
 
 
 @router.post("", response_model=GainTableOut, status_code=201,
@@ -86,19 +86,19 @@ def _store(db, response: Response, user_id: int, name: str, speeds, F_total, G, 
     F = [[float(x) for x in row] for row in F_total]
     G = [[float(x) for x in row] for row in G]
     digest = gain_table_hash(speeds, F, G)
-    existing = db.scalar(select(GainTable).where(GainTable.content_hash == digest))
+    existing = db.scalar(select(StoredGainTable).where(StoredGainTable.content_hash == digest))
     if existing is not None:
         response.status_code = 200
         return gain_table_out(existing)
-    row = GainTable(name=name, content_hash=digest, design_revision_id=design_revision_id(), speeds=speeds, F_total=F,
+    row = StoredGainTable(name=name, content_hash=digest, design_revision_id=design_revision_id(), speeds=speeds, F_total=F,
                     G=G, notes=notes, created_by=user_id)
     db.add(row)
     db.commit()
-    return gain_table_out(db.get(GainTable, row.id))
+    return gain_table_out(db.get(StoredGainTable, row.id))
 
 
-def _table(db, table_id: int) -> GainTable:
-    row = db.get(GainTable, table_id)
+def _table(db, table_id: int) -> StoredGainTable:
+    row = db.get(StoredGainTable, table_id)
     if row is None:
         raise NotFound(f"no gain table {table_id}", "table_id")
     return row

@@ -13,7 +13,7 @@ from refbike.service.problems import Problem
 from refbike.service.schemas import DiagnosisIn, DiagnosisOut, JobIn, JobOut, IdPath
 from refbike.service.serializers import diagnosis_out, job_out
 from refbike.store import repositories as repo
-from refbike.store.models import DiagnosisRun, Job, Trial
+from refbike.store.models import DiagnosisRun, Job, StoredTrial
 from refbike.store.repositories import NotFound
 
 router = APIRouter(tags=["jobs"])
@@ -50,7 +50,7 @@ def cancel_job(job_id: IdPath, user: CurrentUser, db: SessionDep) -> dict:
 
 @router.post("/diagnosis-runs", response_model=DiagnosisOut, status_code=202, summary="Diagnose trials against a design (background job)")
 def create_diagnosis(body: DiagnosisIn, user: TrialsUser, db: SessionDep) -> dict:
-    missing = sorted(set(body.trial_ids) - set(db.scalars(select(Trial.id).where(Trial.id.in_(body.trial_ids)))))
+    missing = sorted(set(body.trial_ids) - set(db.scalars(select(StoredTrial.id).where(StoredTrial.id.in_(body.trial_ids)))))
     if missing:
         raise Problem(422, "Invalid request", f"no trial {missing[0]}", "trial_ids")
     rev_id = repo.design_revision(db, body.design_id, body.design_version).id

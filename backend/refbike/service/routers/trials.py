@@ -16,7 +16,7 @@ from refbike.service.problems import Problem
 from refbike.service.trial_store import get_trial as load_trial, store_trial
 from refbike.service.schemas import AnalysisIn, AnalysisOut, ReviewIn, ReviewOut, TrialOut, IdPath
 from refbike.service.serializers import analysis_out, review_out, trial_out
-from refbike.store.models import Analysis, Trial, TrialReview
+from refbike.store.models import Analysis, StoredTrial, TrialReview
 from refbike.store.repositories import NotFound
 
 router = APIRouter(tags=["trials"])
@@ -24,7 +24,7 @@ router = APIRouter(tags=["trials"])
 
 @router.get("/trials", response_model=list[TrialOut], summary="List trials")
 def list_trials(_: Reader, db: SessionDep) -> list[dict]:
-    return [trial_out(t) for t in db.scalars(select(Trial).order_by(Trial.id))]
+    return [trial_out(t) for t in db.scalars(select(StoredTrial).order_by(StoredTrial.id))]
 
 
 @router.post("/trials", response_model=TrialOut, status_code=201,
