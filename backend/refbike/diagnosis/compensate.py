@@ -24,11 +24,15 @@ with a compensation block (contract section 5) in four steps:
    and dependent parameters and ``solve_at``); if that is impossible the design's reference is
    matched on the steer row against the corrected plant instead (the lean row is the bike's own:
    steer torque cannot change it).
-4. **What no map inverts** (delay, tyre slip, the residual friction, a lean row that differs,
-   and the 100 Hz hold and backward-difference fork rate themselves): every table row's gains are
-   re-designed with ``scipy.optimize.least_squares`` against the sampled 100 Hz loop of the
-   diagnosed model so its weave eigenvalue, and its Bode gains to lean rate and fork angle at
-   1-3 Hz, come as close as possible to reference + SIL at that speed.
+4. **What no map inverts** (delay, tyre slip, a lean row that differs, and the 100 Hz hold and
+   backward-difference fork rate themselves): every table row's gains are re-designed with
+   ``scipy.optimize.least_squares`` against the sampled 100 Hz loop of the diagnosed model so its
+   weave eigenvalue, and its Bode gains to lean rate and fork angle at 1-3 Hz, come as close as
+   possible to reference + SIL at that speed, while the row stays stable without friction with
+   the tanh slope at rest and on the nominal bike. The residual Coulomb friction is left out of
+   that design: it depends on the amplitude of the motion, and gains tuned against it at one
+   amplitude (a first version did, at 0.5 rad/s) made the bench's recorded weave worse than the
+   plain table's.
 """
 
 from __future__ import annotations
@@ -341,7 +345,8 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
         The nominal plant, the design's reference and the SIL (what the plain table runs).
     dm : DiagnosedModel
     speeds : array_like, optional
-        Table grid (corrected speed), m/s; default 1-8 m/s every 0.25 m/s.
+        Table grid (corrected speed), m/s; default every 0.25 m/s from the first speed in 1-8 m/s
+        at which reference + SIL decays, to 8 m/s.
     rate_hz : float
         Loop rate, Hz.
     amplitude : float
@@ -349,7 +354,15 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
     optimise : bool
         Re-design the rows against the sampled loop (step 4); False gives steps 1-3 only.
     """
-    grid = np.asarray(speeds if speeds is not None else np.arange(1.0, 8.0 + 1e-9, 0.25), dtype=float).reshape(-1)
+    if speeds is None:
+        # 1-8 m/s every 0.25 m/s, from the first speed at which reference + SIL decays (below it the
+        # reference itself is not ridden; the firmware holds the first row's gains there)
+        grid = np.arange(1.0, 8.0 + 1e-9, 0.25)
+        decays = np.max(np.linalg.eigvals(reference_loop(design.reference, design.sil)(grid)).real, axis=-1) < -RIDDEN_DECAY
+        if decays.any():
+            grid = grid[int(np.argmax(decays)):]
+    else:
+        grid = np.asarray(speeds, dtype=float).reshape(-1)
     if grid.size < 2 or np.any(np.diff(grid) <= 0) or grid[0] <= 0:
         raise ValueError("speeds: need at least two increasing positive speeds")
     model = dm.model()
@@ -381,11 +394,50 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
         for i, v in enumerate(grid):
             if has_weave[i]:
                 F[i], G[i] = _design_row(nominal, comp, model, float(v), F0[i], G0[i], target[i], target_bode[i], rate_hz, amplitude)
+        ref = reference_loop(design.reference, design.sil)
+        reverted = _keep_intervals_stable(nominal, comp, model, grid, F, G, F0, G0,
+                                          lambda v: float(np.max(np.linalg.eigvals(ref(np.array([v]))).real)), rate_hz)
+        if reverted:
+            notes.append(f"rows at {', '.join(f'{v:g}' for v in reverted)} m/s kept as designed by matching: between "
+                         f"re-designed rows the interpolated gains lost stability")
     table = GainSchedule(grid, F, G)
     out = CompensationDesign(table, comp, notes=notes)
     predicted = predicted_weaves(design, dm, out, grid[(grid >= 1.5) & (grid <= 6.0)], rate_hz=rate_hz, amplitude=amplitude)
     return CompensationDesign(table, comp, predicted,
                               _uncompensable(design, dm, CompensationDesign(table, comp, predicted), rate_hz, amplitude), notes)
+
+
+def _keep_intervals_stable(nominal: Any, comp: Compensation, model: Model, grid: NDArray[np.float64], F: NDArray[np.float64],
+                           G: NDArray[np.float64], F0: NDArray[np.float64], G0: NDArray[np.float64],
+                           slowest: Any, rate_hz: float) -> list[float]:
+    """Revert re-designed rows whose interpolation with a neighbour is unstable between them (at
+    the quarter points; nominal bike, or the diagnosed model without friction, tanh slope at rest)
+    where reference + SIL is stable there (``slowest(v)``: its largest real part, 1/s); returns
+    the speeds of the reverted rows (in place on F, G)."""
+    linear = Model(replace(model.perturbation, coulomb=0.0), 0.0, model.motor_scope)
+    reverted: set[int] = set()
+    for _ in range(3):
+        bad = []
+        for i in range(grid.size - 1):
+            if np.allclose(F[i], F0[i]) and np.allclose(F[i + 1], F0[i + 1]):
+                continue
+            for t in (0.25, 0.5, 0.75):
+                mid = (1 - t) * grid[i] + t * grid[i + 1]
+                if slowest(mid) >= -0.05:  # the gate's margin: a barely stable reference is not held against a table
+                    continue
+                row = _Row((1 - t) * F[i] + t * F[i + 1], (1 - t) * G[i] + t * G[i + 1])
+                growth = max(loop_growth(_loop(nominal, row, comp, Model(), mid, 1.0, rate_hz, slope=True)),
+                             loop_growth(_loop(nominal, row, comp, linear, _true_speed(comp, model.perturbation, mid), 1.0,
+                                               rate_hz, slope=True)))
+                if growth >= 0:
+                    bad += [i, i + 1]
+                    break
+        if not bad:
+            break
+        for i in bad:
+            F[i], G[i] = F0[i], G0[i]
+            reverted.add(i)
+    return sorted(float(grid[i]) for i in reverted)
 
 
 def _true_bode(loop: Any, p: Perturbation) -> NDArray[np.float64]:
@@ -402,16 +454,20 @@ def _design_row(nominal: Any, comp: Compensation, model: Model, v: float, F0: ND
     x0 = np.concatenate([F0, G0[1:]])
     half = 0.5 * np.abs(x0) + 1.0
 
+    # the rows are designed for the bike without its Coulomb friction and without the tanh term:
+    # what is left of the friction depends on the amplitude of the motion, and gains tuned to
+    # counter it at one amplitude over- or under-correct at every other (the tanh does that part)
+    linear = Model(replace(p, coulomb=0.0), 0.0, model.motor_scope)
+    comp_linear = replace(comp, coulomb_tau=0.0)
+
     def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
         row = _Row(x[:4], np.array([G0[0], x[4]]))
-        loop = _loop(nominal, row, comp, model, v_true, amplitude, rate_hz)
+        loop = _loop(nominal, row, comp_linear, linear, v_true, amplitude, rate_hz)
         lam = discrete_weave(loop, target)
         r = [(lam.real - target.real) / (WEAVE_SCALE * abs(target)), (lam.imag - target.imag) / (WEAVE_SCALE * abs(target))]
         if target.real < 0:
-            # never trade stability for a closer weave: neither at the design amplitude nor in the
-            # gate's linearisation (no friction, the tanh slope at rest), where a gain that cancels
-            # friction's damping linearly would become the anti-damping that drives a limit cycle;
-            # and on the nominal bike, in case the diagnosis is wrong
+            # never trade stability for a closer weave: neither in the gate's linearisation (no
+            # friction, the tanh slope at rest) nor on the nominal bike, in case the diagnosis is wrong
             safe = _loop(nominal, row, comp, model, v_true, amplitude, rate_hz, slope=True)
             plain = _loop(nominal, row, comp, Model(), v, amplitude, rate_hz, slope=True)
             worst = max(loop_growth(loop), loop_growth(safe) + SAFE_DECAY, loop_growth(plain) + SAFE_DECAY)
