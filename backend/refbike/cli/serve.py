@@ -8,6 +8,8 @@ import subprocess
 import sys
 from typing import Any
 
+from refbike.cli import CliError
+
 __all__ = ["register", "run", "start_extra_processes"]
 
 
@@ -25,10 +27,6 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-#: where the demo's simulated bike listens (a pyserial URL the bridge connects to)
-SIMBIKE_URL = "socket://127.0.0.1:5760"
-
-
 def _die_with_parent() -> None:
     """In the child: get SIGTERM when the service process dies, however it dies (Linux prctl)."""
     try:
@@ -40,20 +38,21 @@ def _die_with_parent() -> None:
         pass  # not Linux: the service's own cleanup still terminates it
 
 
-def start_extra_processes(settings: Any, args: argparse.Namespace) -> list[subprocess.Popen]:
-    """Processes to run beside the service in demo mode: the simulated bike on :data:`SIMBIKE_URL`.
+def start_extra_processes(settings: Any, args: argparse.Namespace) -> tuple[list[subprocess.Popen], str]:
+    """Processes to run beside the service in demo mode: the simulated bike (port 5760 if free).
 
-    Return started :class:`subprocess.Popen` objects; ``run`` terminates them when the service stops.
+    Return the started :class:`subprocess.Popen` objects (``run`` terminates them when the service
+    stops) and the bike's URL, which the demo device is registered with.
     """
-    bike = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", SIMBIKE_URL],
-                            stdout=subprocess.DEVNULL, preexec_fn=_die_with_parent)
-    print(f"RefBike demo: simulated bike at {SIMBIKE_URL} (device 'simulated bike')", file=sys.stderr)
-    return [bike]
+    from refbike.service.demo_bike import PREFERRED_PORT, start_simulated_bike
+
+    bike, url, moved = start_simulated_bike(preexec_fn=_die_with_parent)
+    why = f"; port {PREFERRED_PORT} is taken" if moved else ""
+    print(f"RefBike demo: simulated bike at {url} (device 'simulated bike'{why})", file=sys.stderr)
+    return [bike], url
 
 
 def run(args: argparse.Namespace) -> dict | None:
-    from refbike.service.db import make_engine, make_sessionmaker
-    from refbike.service.demo import ensure_demo_admin, load_demo_data
     from refbike.service.migrate import upgrade
     from refbike.service.server import serve
     from refbike.service.settings import Settings
@@ -66,18 +65,16 @@ def run(args: argparse.Namespace) -> dict | None:
     url = settings.sqlalchemy_url
     if not args.no_migrate:
         upgrade(url)
-    if args.demo:
-        engine = make_engine(url)
-        with make_sessionmaker(engine)() as db:
-            ids = load_demo_data(db, simulated_bike_url=SIMBIKE_URL)
-            name, password = ensure_demo_admin(db, settings)
-        engine.dispose()
-        print(f"RefBike demo: bicycles {ids['benchmark_bicycle']} (benchmark) and {ids['thesis_bicycle']} (thesis), "
-              f"design {ids['thesis_design']}", file=sys.stderr)
-        print(f"RefBike demo admin: user {name!r}, password {password!r} (shown once; a new one each demo start)",
-              file=sys.stderr, flush=True)
-    extras = start_extra_processes(settings, args) if args.demo else []
+    extras: list[subprocess.Popen] = []
     try:
+        if args.demo:
+            from refbike.service.demo_bike import DemoBikeError
+
+            try:
+                extras, bike_url = start_extra_processes(settings, args)
+            except DemoBikeError as exc:
+                raise CliError(str(exc)) from None
+            _load_demo(url, settings, bike_url)
         serve(args.host, args.port, args.workers, settings.log_level)
     finally:
         for proc in extras:
@@ -88,3 +85,18 @@ def run(args: argparse.Namespace) -> dict | None:
             except subprocess.TimeoutExpired:
                 proc.kill()
     return None
+
+
+def _load_demo(url: str, settings: Any, bike_url: str) -> None:
+    from refbike.service.db import make_engine, make_sessionmaker
+    from refbike.service.demo import ensure_demo_admin, load_demo_data
+
+    engine = make_engine(url)
+    with make_sessionmaker(engine)() as db:
+        ids = load_demo_data(db, simulated_bike_url=bike_url)
+        name, password = ensure_demo_admin(db, settings)
+    engine.dispose()
+    print(f"RefBike demo: bicycles {ids['benchmark_bicycle']} (benchmark) and {ids['thesis_bicycle']} (thesis), "
+          f"design {ids['thesis_design']}", file=sys.stderr)
+    print(f"RefBike demo admin: user {name!r}, password {password!r} (shown once; a new one each demo start)",
+          file=sys.stderr, flush=True)

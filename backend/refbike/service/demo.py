@@ -50,14 +50,17 @@ def load_demo_data(db: Session, user_id: int | None = None, simulated_bike_url: 
         design_id = repo.add_design(db, THESIS_DESIGN["name"], thesis_id, fields, user_id).design_id
     ids = {"benchmark_bicycle": bench_id, "thesis_bicycle": thesis_id, "thesis_design": design_id}
     if simulated_bike_url is not None:
-        device_id = db.scalar(select(Device.id).where(Device.name == SIMULATED_BIKE))
-        if device_id is None:
+        device = db.scalar(select(Device).where(Device.name == SIMULATED_BIKE))
+        if device is None:
             device = Device(name=SIMULATED_BIKE, serial_url=simulated_bike_url, version=1, created_by=user_id,
                             notes="the simulated bike that refbike serve --demo starts (python -m device_bridge.simbike)")
             db.add(device)
             db.commit()
-            device_id = device.id
-        ids["simulated_bike"] = device_id
+        elif device.serial_url != simulated_bike_url:  # this start's bike listens elsewhere (its port was taken)
+            device.serial_url = simulated_bike_url
+            device.version += 1
+            db.commit()
+        ids["simulated_bike"] = device.id
     return ids
 
 
