@@ -7,6 +7,7 @@ the API; waits are on conditions, never sleeps.
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
@@ -203,6 +204,8 @@ def test_gain_tables_devices_and_diagnosis_pages(page, server):
     table = page.request.get("/api/gain-tables").json()[-1]
     f1 = _trace(page, "gains-plot", gain="f1 (φ)")
     assert f1["x"] == pytest.approx(table["speeds"]) and f1["y"] == pytest.approx([r[0] for r in table["F_total"]])
+    # the demo's simulated bike, chosen first, answers; loop:// below does not
+    page.locator("#device-reachability .badge").filter(has_text=re.compile(r"^reachable$")).wait_for()
     # a device nobody answers on: the push is confirmed, runs with progress, and fails with its reason
     page.get_by_label("Device name").fill("bench loop")
     page.get_by_label("Serial URL").fill("loop://")
@@ -210,6 +213,7 @@ def test_gain_tables_devices_and_diagnosis_pages(page, server):
     # the demo also registers the simulated bike: wait for the new device and choose it
     page.wait_for_selector('#push-device option:has-text("bench loop")', state='attached')
     page.locator("#push-device").select_option(label="bench loop (loop://)")
+    page.locator("#device-reachability .badge", has_text="not reachable").wait_for()
     page.get_by_role("button", name="Push to bike…").click()
     page.locator("dialog p", has_text="goes to bench loop").wait_for()
     page.locator("#push-confirm-name").fill("bench loop")

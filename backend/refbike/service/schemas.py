@@ -222,6 +222,13 @@ class DeviceOut(BaseModel):
     created_at: datetime
 
 
+class DeviceReachabilityOut(BaseModel):
+    reachable: bool = Field(description="the device answered just now")
+    detail: str = Field(description="what answered, or why nothing did")
+    firmware: str | None = Field(default=None, description="firmware version text from HELLO (protocol devices)")
+    checked_at: datetime
+
+
 class PushIn(Strict):
     gain_table_id: Id
     confirm_device: str | None = Field(default=None, max_length=200,

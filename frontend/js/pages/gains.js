@@ -54,6 +54,21 @@ export async function render(root, query, { go }) {
   const pstat = h("span", { id: "push-status", "aria-live": "polite" });
   const pushBtn = h("button", { type: "button", id: "push-button", disabled: !devices.length }, "Push to bike…");
   const history = h("div", { id: "push-history" });
+  // whether the chosen bike answers now (the server probes it: HELLO, or a telemetry line)
+  const reach = h("span", { id: "device-reachability", "aria-live": "polite" });
+  let probe = 0;
+  async function checkReach() {
+    const mine = ++probe;
+    if (!devSel.value) { reach.replaceChildren(); return; }
+    reach.replaceChildren(h("span", { class: "muted" }, "checking…"));
+    try {
+      const r = await api(`/devices/${devSel.value}/reachability`);
+      if (mine === probe) reach.replaceChildren(h("span", { class: `badge ${r.reachable ? "ok" : "bad"}`, title: r.detail },
+        r.reachable ? "reachable" : "not reachable"), h("span", { class: "muted" }, ` ${r.detail}`));
+    } catch (err) { if (mine === probe) reach.replaceChildren(errorBox(err)); }
+  }
+  devSel.addEventListener("change", checkReach);
+  checkReach();
   const dname = h("input", { id: "device-name", placeholder: "name" });
   const durl = h("input", { id: "device-url", placeholder: "socket://127.0.0.1:5760", size: 26 });
   const dmsg = h("div", {});
@@ -64,7 +79,7 @@ export async function render(root, query, { go }) {
     catch (err) { dmsg.replaceChildren(errorBox(err)); }
   });
   detail.append(h("div", { class: "panel" }, h("h2", {}, "Push to a bike"),
-    h("div", { class: "row" }, field("Device", devSel), pushBtn, bar, pstat), history, h("h3", {}, "Register a device"), addDev));
+    h("div", { class: "row" }, field("Device", devSel), reach, pushBtn, bar, pstat), history, h("h3", {}, "Register a device"), addDev));
 
   async function drawHistory() {
     const pushes = await api("/pushes");

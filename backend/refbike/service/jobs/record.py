@@ -31,6 +31,7 @@ from device_bridge.messages import Ack, ControllerMode, Perturb, PerturbationKin
 from device_bridge.push import set_controller
 from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
 from device_bridge.transport import SerialTransport
+from refbike.service.device_reachability import is_legacy_csv
 from refbike.service.errors import ServiceError
 from refbike.service.job_params import MAX_DURATION_S
 from refbike.service.job_queue import temp_prefix
@@ -46,13 +47,6 @@ _TICK_S = 0.2
 #: for 3 s before each, 8 s apart
 _IMPULSE_DEFAULTS = {"amplitude": 40.0, "duration_s": 0.1, "every_s": 8.0, "first_s": 3.5}
 _SINE_DEFAULTS = {"amplitude": 1.0, "first_s": 1.0}
-
-
-def is_legacy_csv(device: Device, requested: bool | None = None) -> bool:
-    """True for a device that streams plain CSV (the existing firmware)."""
-    if requested is not None:
-        return bool(requested)
-    return "legacy-csv" in (device.notes or "").lower()
 
 
 def _signals(ctx: JobContext) -> tuple[bool, bool]:

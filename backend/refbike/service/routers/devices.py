@@ -7,12 +7,13 @@ from sqlalchemy import select, update
 
 from refbike.dynamics.errors import MatchingInfeasible
 from refbike.service.design_loading import solve_revision
+from refbike.service.device_reachability import is_legacy_csv, probe_device
 from refbike.service.errors import Invalid
 from refbike.service.gain_table_store import push_gate
 from refbike.service.deps import PusherUser, Reader, SessionDep
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, PushIn, PushOut, IdPath
+from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, DeviceReachabilityOut, PushIn, PushOut, IdPath
 from refbike.service.serializers import device_out, push_out
 from refbike.store.models import AuditEvent, Device, Job, Push, StoredGainTable
 
@@ -44,6 +45,16 @@ def create_device(body: DeviceIn, user: PusherUser, db: SessionDep) -> dict:
 @router.get("/devices/{device_id}", response_model=DeviceOut, summary="One device")
 def get_device(device_id: IdPath, _: Reader, db: SessionDep) -> dict:
     return device_out(_device(db, device_id))
+
+
+@router.get("/devices/{device_id}/reachability", response_model=DeviceReachabilityOut,
+            summary="Whether the device answers now: HELLO, or a telemetry line from legacy CSV firmware "
+                    "(opens its port for up to ~2 s)")
+def device_reachability(device_id: IdPath, _: Reader, db: SessionDep) -> dict:
+    row = _device(db, device_id)
+    url, legacy = row.serial_url, is_legacy_csv(row)
+    db.close()  # no database connection held while the port is probed
+    return probe_device(url, legacy)
 
 
 @router.patch("/devices/{device_id}", response_model=DeviceOut, summary="Edit a device (old values kept in the audit log)",
