@@ -19,6 +19,7 @@ from refbike.dynamics.matching import solve_reference
 from refbike.trials.analysis import ExperimentAnalysis
 from refbike.trials.manifest import Experiment
 
+from .cluster import DaskRunner
 from .discrete import discrete_bode, discrete_weave, sampled_loop
 from .fitting import FitResult, Hypothesis, fit_hypothesis, single_components
 from .held_out import held_out
@@ -211,7 +212,6 @@ def diagnose(experiment: Experiment, analysis: ExperimentAnalysis | None = None,
     if client is None:
         runner: FitRunner = SerialRunner(setting, obs, progress, cancelled)
     else:
-        from .cluster import DaskRunner
         runner = DaskRunner(client, setting, obs, progress, cancelled)
     try:
         return _diagnose(runner, setting, obs, experiment, parameters)

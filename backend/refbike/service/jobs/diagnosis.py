@@ -10,10 +10,12 @@ from typing import Any
 
 from refbike.diagnosis.report import Cancelled, diagnose
 from refbike.dynamics.controllers import THESIS_SIL
+from refbike.sensitivity.runner import open_client
 from refbike.service.design_loading import matching_of
 from refbike.service.encoding import plain
 from refbike.service.job_queue import temp_prefix
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
+from refbike.service.settings import Settings
 from refbike.store.models import DesignRevision, StoredTrial
 from refbike.trials.manifest import load_experiment
 
@@ -55,8 +57,10 @@ def run(ctx: JobContext) -> Any:
         (folder / "experiment.json").write_text(json.dumps(manifest))
         experiment = load_experiment(folder / "experiment.json")
         ctx.progress(0.02, f"diagnosing {len(trials)} trials")
+        settings = ctx.settings or Settings()  # the cluster is the operator's, never the request's
         try:
-            report = diagnose(experiment, progress=ctx.progress, cancelled=ctx.cancelled)
+            with open_client(settings.dask_scheduler, settings.dask_workers) as client:  # the studies' cluster
+                report = diagnose(experiment, progress=ctx.progress, cancelled=ctx.cancelled, client=client)
         except Cancelled:
             raise JobCancelled() from None
     return plain(report)
