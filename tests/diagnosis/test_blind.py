@@ -52,9 +52,9 @@ def test_another_bicycle_with_long_tyre_relaxation(tmp_path, benchmark):
 
 @pytest.mark.slow
 def test_two_concealed_effects_and_nothing_else(tmp_path, thesis_plant):
-    # delay and viscous friction together: both named and sized, and no third component. Before the
-    # warm-started backward elimination a parameter error (xH +1.4 %) rode along: its growth step's
-    # gain came from re-optimising the other two, and the stale sub-model fits could not show it
+    # delay and viscous friction together: both named and sized, and no third component. A parameter
+    # error (xH about +1.4 %) is the one that rides along when the growth step's gain comes from
+    # re-optimising the other two; the backward elimination, warm-started, is what drops it
     from refbike.diagnosis.effects import ControlDelay, SteerViscousFriction
     from refbike.diagnosis.report import diagnose
     from refbike.diagnosis.synthetic import generate_experiment

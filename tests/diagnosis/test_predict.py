@@ -94,6 +94,6 @@ def test_phase_residuals_are_wrapped_and_standardised() -> None:
                       np.array([-179.0]), np.array([-80.0]))
     r = residuals(obs, pred, use_speed=False)
     assert r.tolist() == pytest.approx([1.0, 0.0, -1.0, -5.0])
-    # without predicted phases (an old prediction), the phases are left out
+    # a prediction without phases (they are optional): only the gains are compared
     assert residuals(obs, Prediction(np.empty(0), np.empty(0), np.array([-10.5]), np.array([-20.0]), np.array([4.0])),
                      use_speed=False).size == 2

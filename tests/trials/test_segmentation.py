@@ -41,7 +41,8 @@ def test_impulse_recall(experiment, detections):
 
 
 def test_impulse_spurious(experiment, detections):
-    # before the acceptance rules (protocol marker, strength, settled, undisturbed): 26 % spurious
+    # the acceptance rules (protocol marker, strength, settled, undisturbed) keep this low: threshold
+    # crossings alone are about 26 % spurious on these files
     _, spurious = _scores(experiment, detections, "impulse")
     assert spurious <= 0.1, f"impulse spurious share {spurious:.2f}"
 
@@ -142,7 +143,7 @@ def test_window_starts_after_the_push_when_a_fast_mode_rings():
 def test_window_starts_after_a_push_barely_above_the_threshold():
     # a square push of 2 m/s^2 against the 1.5 m/s^2 threshold (as a simulator writes it): its
     # smoothed threshold run ends three samples before the push does, and a fast mode peaks two
-    # samples before the push's end. The window must not start under the push (it did, 2 rows early)
+    # samples before the push's end. The window must not start under the push
     rng = np.random.default_rng(6)
     n, fs = 3000, 100.0
     acc = np.zeros(n)

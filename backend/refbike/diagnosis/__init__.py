@@ -1,14 +1,21 @@
-"""Diagnosis: the effect library, sampled simulation and synthetic experiments (issue 6, foundation).
+"""Diagnosis: why the bike's recordings differ from the model, and by how much (contract section 4).
 
-Modules: :mod:`.effects` (the contract's effect vocabulary, :class:`Perturbation`, the linear
-:class:`EffectLoop`), :mod:`.simulate` (100 Hz ZOH trial simulator, Teensy log writer),
-:mod:`.synthetic` (experiments with concealed effects for blind tests). Still to come:
-mismatch localisation, joint fits, ranking and the report of contract section 4.
+The effect library (:mod:`.effects`, one class per effect of the contract's vocabulary) and what
+effects do to the loop (:mod:`.perturbation`: :class:`Perturbation`, the linear
+:class:`EffectLoop`); the bike's sampled 100 Hz loop (:mod:`.discrete`) and the trial simulator
+(:mod:`.simulate`); what an experiment measured (:mod:`.observations`), where it disagrees with
+the model (:mod:`.localise`) and the model's like-for-like predictions (:mod:`.predict`);
+hypotheses fitted jointly (:mod:`.fitting`), the model search (:mod:`.search`, its fits on Dask
+through :mod:`.cluster`), the winner's held-out checks (:mod:`.held_out`) and the report
+(:func:`refbike.diagnosis.report.diagnose`); validation on other recordings (:mod:`.validate`),
+compensation design (:mod:`.compensate`) and the safety gate's view of it (:mod:`.safety_models`);
+synthetic experiments with concealed effects (:mod:`.synthetic`) and the blind suite built on
+them (:mod:`.blind`).
 """
 
 from .effects import EFFECT_TYPES, Effect, make_effect
 from .perturbation import EffectLoop, Perturbation, perturbation
-from .simulate import NoiseModel, QUIET, impulse_trial, simulate, sine_trial, write_teensy_log
+from .simulate import QUIET, NoiseModel, impulse_trial, simulate, sine_trial, write_teensy_log
 from .synthetic import SyntheticExperiment, generate_experiment, random_effect
 
 __all__ = [
