@@ -6,26 +6,30 @@ One case per effect here (a random detectable magnitude, fixed seed) and two eff
 
 import pytest
 
-from refbike.diagnosis.blind import BLIND_CASES, blind_case
+from refbike.diagnosis.blind import BLIND_CASES
 
-CASES = [(name, 11) for name in BLIND_CASES] + [("none", 12)]
+# the tyre case and its intervals share one diagnosis (``blind_result``): one xdist worker runs both
+_TYRE = pytest.mark.xdist_group("blind-tire_lateral_slip")
+CASES = [pytest.param(name, 11, marks=_TYRE) if name == "tire_lateral_slip" else (name, 11) for name in BLIND_CASES]
+CASES += [("none", 12)]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, seed", CASES)
-def test_concealed_effect_is_named_and_sized(thesis_plant, name, seed):
-    result = blind_case(name, seed, thesis_plant)
+def test_concealed_effect_is_named_and_sized(blind_result, name, seed):
+    result = blind_result(name, seed)
     assert result.passed, (
         f"{name} {result.truth_parameters}: verdict {result.verdict}, top {result.top_effects}, "
         f"magnitude error {result.magnitude_error:.1%}")
 
 
 @pytest.mark.slow
-def test_concealed_tyre_slip_intervals_hold_the_truth(thesis_plant):
+@_TYRE
+def test_concealed_tyre_slip_intervals_hold_the_truth(blind_result):
     # beyond the size: both parameters' 95 % intervals hold the truth. They are wide (relaxation
     # length about +-30 %) while the estimates land within 5 %: the scatter floors (0.1 rad/s,
     # 0.25 dB), set for real recordings, are 2-4x the synthetic trials' own scatter
-    result = blind_case("tire_lateral_slip", 11, thesis_plant)
+    result = blind_result("tire_lateral_slip", 11)
     found = {e["effect"]: e for e in result.top_effects}["tire_lateral_slip"]
     for key, truth in result.truth_parameters.items():
         lo, hi = found["ci95"][key]
