@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: serve test install bench clean
+.PHONY: serve test test-fast test-slow services lint install bench clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -17,10 +17,31 @@ install: $(STAMP)
 serve: $(STAMP)
 	$(BIN)/refbike serve --demo
 
-test: $(STAMP)
+# The whole suite: the fast set, then the slow numerical cases (blind diagnoses), each shared out
+# over PYTEST_WORKERS processes (tests/conftest.py says how). One test: $(BIN)/python -m pytest -k NAME
+PYTEST_WORKERS ?= 2
+PYTEST := $(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup
+
+test: test-fast test-slow
+
+test-fast: $(STAMP) services
+	$(PYTEST) -m "not slow"
+
+test-slow: $(STAMP) services
+	$(PYTEST) -m slow
+
+services:
 	bash scripts/ensure-services.sh
 	bash scripts/ensure-browser.sh
-	$(BIN)/python -m pytest
+
+# ruff (configured in pyproject.toml) on the files that are clean so far; the rest of the tree
+# joins as it is cleaned (`$(BIN)/ruff check .` shows what remains)
+LINT_PATHS ?= tests/conftest.py tests/browser/conftest.py tests/device_bridge/conftest.py tests/diagnosis/conftest.py \
+	tests/service/conftest.py tests/trials/conftest.py tests/service/svc_support.py tests/service/test_svc_support.py \
+	backend/refbike/diagnosis/__init__.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check $(LINT_PATHS)
 
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[test,bench]'

@@ -1,4 +1,10 @@
-"""Fixtures shared by every test package."""
+"""Fixtures shared by every test package, and how pytest-xdist shares the tests out.
+
+Under ``-n N --dist loadgroup`` (``make test``) a module's tests stay on one worker, so module
+fixtures (a compiled firmware library, a Dask cluster, a seeded database world) are built once;
+the browser tests share one worker (one server, one Chromium); tests marked ``slow`` go out one
+by one, so the long diagnoses of one module run side by side.
+"""
 
 from __future__ import annotations
 
@@ -20,6 +26,20 @@ BENCHMARK_VALUES = dict(
     xH=0.9, zH=-0.7, mH=4.0, IHxx=0.05892, IHxz=-0.00756, IHyy=0.06, IHzz=0.00708,
     rF=0.35, mF=3.0, IFxx=0.1405, IFyy=0.28,
 )
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if not getattr(config.option, "loadgroup", False):  # set on each xdist worker for --dist loadgroup
+        return
+    browser_dir = PROJECT_ROOT / "tests" / "browser"
+    for item in items:
+        if item.get_closest_marker("xdist_group"):
+            continue
+        if browser_dir in item.path.parents:
+            item.add_marker(pytest.mark.xdist_group("browser"))
+        elif not item.get_closest_marker("slow"):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
 
 
 @pytest.fixture(scope="session")
