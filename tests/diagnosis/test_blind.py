@@ -1,7 +1,9 @@
 """Blind suite: one concealed effect per experiment, named and sized by the diagnosis.
 
-One case per effect here (a random detectable magnitude, fixed seed) and two effect-free cases;
-``bench/bench_blind.py`` runs many seeds per effect and prints the rates.
+One case per effect here (a random detectable magnitude, fixed seed) except viscous friction and
+control delay, which the two-effect case names and sizes together, and one effect-free case; the
+suite's time limit allows no more. ``bench/bench_blind.py`` runs every effect, the effect-free
+case included, over many seeds and prints the rates.
 """
 
 import pytest
@@ -10,7 +12,9 @@ from refbike.diagnosis.blind import BLIND_CASES
 
 # the tyre case and its intervals share one diagnosis (``blind_result``): one xdist worker runs both
 _TYRE = pytest.mark.xdist_group("blind-tire_lateral_slip")
-CASES = [pytest.param(name, 11, marks=_TYRE) if name == "tire_lateral_slip" else (name, 11) for name in BLIND_CASES]
+IN_PAIR = {"steer_viscous_friction", "control_delay"}  # test_two_concealed_effects_and_nothing_else
+CASES = [pytest.param(name, 11, marks=_TYRE) if name == "tire_lateral_slip" else (name, 11)
+         for name in BLIND_CASES if name not in IN_PAIR | {"none"}]
 CASES += [("none", 12)]
 
 
