@@ -8,7 +8,7 @@ speed the measured weave eigenvalue's relative error against reference + SIL wit
 with the compensated table, and whether the target holds (within 5 % at every speed, or the
 error down by at least 80 %, whichever is looser). Not timed.
 
-Run: ``.venv/bin/python bench/bench_compensation.py [--quick] [CASE ...]`` (a few minutes per case;
+Run: ``.venv/bin/python bench/bench_compensation.py [--quick] [--loop-hz HZ] [CASE ...]`` (a few minutes per case;
 ``--quick``: three sine frequencies instead of five).
 """
 
@@ -43,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("cases", nargs="*", help=f"case names (default all): {', '.join(CASES)}")
     parser.add_argument("--quick", action="store_true", help="sines at 1, 2, 3 Hz only")
+    parser.add_argument("--loop-hz", type=float, default=hil.LOOP_HZ,
+                        help=f"the simulated bike's loop rate on the wall clock (default {hil.LOOP_HZ:g}; lower on a busy machine)")
     args = parser.parse_args(argv)
     names = args.cases or list(CASES)
     freqs = (1.0, 2.0, 3.0) if args.quick else hil.SINE_FREQUENCIES
@@ -53,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         with tempfile.TemporaryDirectory() as tmp:
             try:
-                r = hil.run_case(CASES[name], Path(tmp), sine_frequencies=freqs)
+                r = hil.run_case(CASES[name], Path(tmp), sine_frequencies=freqs, loop_hz=args.loop_hz)
             except Exception as exc:  # one failing case must not hide the others
                 print(f"{name:32s} FAILED: {type(exc).__name__}: {exc}", flush=True)
                 failures += 1

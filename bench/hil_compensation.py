@@ -194,14 +194,15 @@ class CaseResult:
 
 
 def run_case(effects: str, folder: Path, *, impulse_speeds: Sequence[float] = IMPULSE_SPEEDS,
-             sine_frequencies: Sequence[float] = SINE_FREQUENCIES, seed: int = 0) -> CaseResult:
-    """One case of the module docstring; ``effects`` in the simulated bike's ``--effects`` form."""
+             sine_frequencies: Sequence[float] = SINE_FREQUENCIES, seed: int = 0, loop_hz: float = LOOP_HZ) -> CaseResult:
+    """One case of the module docstring; ``effects`` in the simulated bike's ``--effects`` form;
+    ``loop_hz`` the bike's loop rate on the wall clock (lower it on a busy machine)."""
     from refbike.diagnosis.safety_models import check_compensated
 
     t0 = time.monotonic()
     design = thesis_design()
     folder.mkdir(parents=True, exist_ok=True)
-    args = ["--loop-hz", f"{LOOP_HZ:g}", "--noise", f"{SENSOR_NOISE:g}", "--seed", str(seed)]
+    args = ["--loop-hz", f"{loop_hz:g}", "--noise", f"{SENSOR_NOISE:g}", "--seed", str(seed)]
     if effects:
         args += ["--effects", effects]
     with running_simbike(*args) as url, SerialTransport(url, baudrate=None, reply_timeout=2.0) as transport:
