@@ -5,7 +5,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from typing import Any, Iterator
 
-from refbike.service.encoding import shown
+from refbike.service.encoding import plain, shown
 from refbike.service.problems import Problem
 from refbike.store.models import (
     Analysis, ApiToken, Bicycle, BicycleRevision, Design, DesignRevision, Device, DiagnosisRun, Job, Push, StoredGainTable,
@@ -50,7 +50,7 @@ def design_out(d: Design, current: DesignRevision | None = None) -> dict[str, An
 def revision_out(r: Any) -> dict[str, Any]:
     """Either kind of revision (for 409 answers); timestamps as ISO text."""
     out = bicycle_revision_out(r) if isinstance(r, BicycleRevision) else design_revision_out(r) if isinstance(r, DesignRevision) else device_out(r)
-    return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in out.items()}
+    return plain(out)
 
 
 def gain_table_out(g: StoredGainTable) -> dict[str, Any]:

@@ -14,7 +14,7 @@ from refbike.service.deps import PusherUser, Reader, SessionDep
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
 from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, DeviceReachabilityOut, PushIn, PushOut, IdPath
-from refbike.service.serializers import device_out, push_out
+from refbike.service.serializers import device_out, push_out, revision_out
 from refbike.store.models import AuditEvent, Device, Job, Push, StoredGainTable
 
 router = APIRouter(tags=["devices"])
@@ -72,7 +72,7 @@ def patch_device(device_id: IdPath, body: DevicePatch, user: PusherUser, db: Ses
         db.rollback()
         current = _device(db, device_id)
         raise Problem(409, "Version conflict", f"based on version {body.version}, but the device is at version {current.version}",
-                      "version", current={k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in device_out(current).items()})
+                      "version", current=revision_out(current))
     db.add(AuditEvent(user_id=user.id, action="device_changed", entity="device", entity_id=device_id,
                       detail={"old": old, "new": changes, "version": body.version + 1}))
     db.commit()
