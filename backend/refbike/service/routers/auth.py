@@ -11,6 +11,7 @@ from refbike.service.problems import Problem
 from refbike.service.schemas import LoginIn, LoginOut, PasswordChange, TokenIn, TokenOut, UserOut, IdPath
 from refbike.service.serializers import token_out, user_out
 from refbike.store.models import ApiToken, AuditEvent, AuthSession, User, utcnow
+from refbike.store.repositories import NotFound
 
 router = APIRouter(prefix="/auth", tags=["auth"])
 
@@ -88,7 +89,7 @@ def list_tokens(user: CurrentUser, db: SessionDep) -> list[dict]:
 def revoke_token(token_id: IdPath, user: CurrentUser, db: SessionDep) -> Response:
     row = db.get(ApiToken, token_id)
     if row is None or row.user_id != user.id:
-        raise Problem(404, "Not found", f"no token {token_id} of yours", "token_id")
+        raise NotFound(f"no token {token_id} of yours", "token_id")
     row.revoked_at = row.revoked_at or utcnow()
     db.commit()
     return Response(status_code=204)

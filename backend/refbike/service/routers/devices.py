@@ -16,6 +16,7 @@ from refbike.service.problems import Problem
 from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, DeviceReachabilityOut, PushIn, PushOut, IdPath
 from refbike.service.serializers import device_out, push_out, revision_out
 from refbike.store.models import AuditEvent, Device, Job, Push, StoredGainTable
+from refbike.store.repositories import NotFound
 
 router = APIRouter(tags=["devices"])
 
@@ -23,7 +24,7 @@ router = APIRouter(tags=["devices"])
 def _device(db, device_id: int) -> Device:
     row = db.get(Device, device_id)
     if row is None:
-        raise Problem(404, "Not found", f"no device {device_id}", "device_id")
+        raise NotFound(f"no device {device_id}", "device_id")
     return row
 
 
@@ -145,5 +146,5 @@ def list_pushes(_: Reader, db: SessionDep) -> list[dict]:
 def get_push(push_id: IdPath, _: Reader, db: SessionDep) -> dict:
     push = db.get(Push, push_id)
     if push is None:
-        raise Problem(404, "Not found", f"no push {push_id}", "push_id")
+        raise NotFound(f"no push {push_id}", "push_id")
     return push_out(push, _push_job_id(db, push_id))

@@ -11,6 +11,7 @@ from refbike.service.problems import Problem
 from refbike.service.schemas import UserIn, UserOut, UserPatch, IdPath
 from refbike.service.serializers import user_out
 from refbike.store.models import ApiToken, AuditEvent, AuthSession, User, utcnow
+from refbike.store.repositories import NotFound
 
 router = APIRouter(prefix="/users", tags=["users"])
 
@@ -34,7 +35,7 @@ def create_user(body: UserIn, admin: AdminUser, db: SessionDep, settings: Settin
 def get_user(user_id: IdPath, _: AdminUser, db: SessionDep) -> dict:
     user = db.get(User, user_id)
     if user is None:
-        raise Problem(404, "Not found", f"no user {user_id}", "user_id")
+        raise NotFound(f"no user {user_id}", "user_id")
     return user_out(user)
 
 
@@ -42,7 +43,7 @@ def get_user(user_id: IdPath, _: AdminUser, db: SessionDep) -> dict:
 def patch_user(user_id: IdPath, body: UserPatch, admin: AdminUser, db: SessionDep, settings: SettingsDep) -> dict:
     user = db.get(User, user_id)
     if user is None:
-        raise Problem(404, "Not found", f"no user {user_id}", "user_id")
+        raise NotFound(f"no user {user_id}", "user_id")
     old = {"role": user.role, "active": user.active}
     losing_admin = user.role == "admin" and ((body.role not in (None, "admin")) or body.active is False)
     if losing_admin:
