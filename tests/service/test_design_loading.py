@@ -29,4 +29,4 @@ def test_preview_and_saved_design_report_the_same_violations(env: Env, solve_at)
     assert shown["feasible"] is saved["feasible"] is False  # the thesis reference breaks IFyy's bounds
     assert kept and len(shown["violations"]) == len(kept)
     assert _where([v["message"] for v in shown["violations"]]) == _where(kept)
-    assert all(v["constraint"] in line for v, line in zip(shown["violations"], kept))
+    assert all(v["constraint"] in line for v, line in zip(shown["violations"], kept, strict=True))

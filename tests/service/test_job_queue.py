@@ -11,12 +11,12 @@ from collections.abc import Iterator
 
 import pytest
 from sqlalchemy import func, select
+from test_jobs_main import poll_job, worker_process
 
 from device_bridge.simbike.testing import running_simbike
 from refbike.service.job_queue import temp_prefix
 from refbike.store.models import Analysis, Job
 from svc_support import BENCHMARK_DOC, Env, teensy_log
-from test_jobs_main import poll_job, worker_process
 
 
 def _count(env: Env, model) -> int:

@@ -27,7 +27,8 @@ def theory(design: LoadedDesign, sil: SilController, speeds: np.ndarray, bode_sp
     for name, loop in loops.items():
         fr = frequency_response(loop, bode_speed, frequencies_hz)
         bode[name] = {"lean_rate_db": fr.gain_db["lean_rate"].tolist(), "fork_angle_db": fr.gain_db["fork_angle"].tolist(),
-                      "lean_rate_phase_deg": fr.phase_deg["lean_rate"].tolist(), "fork_angle_phase_deg": fr.phase_deg["fork_angle"].tolist()}
+                      "lean_rate_phase_deg": fr.phase_deg["lean_rate"].tolist(),
+                      "fork_angle_phase_deg": fr.phase_deg["fork_angle"].tolist()}
     return {"design_id": design.revision.design_id, "version": design.revision.version,
             "sil": {"v_avg": sil.v_avg, "k_low": sil.k_low, "k_high": sil.k_high},
             "eigen": {"speeds": speeds.tolist(), **{n: eigen_traces(loop, speeds) for n, loop in loops.items()}},

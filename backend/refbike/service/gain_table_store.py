@@ -31,7 +31,7 @@ def gain_table_hash(speeds: Sequence[float], F_total: Rows, G: Rows) -> str:
 def csv_text(speeds: Sequence[float], F_total: Rows, G: Rows) -> str:
     """``speed_mps,f1..f4,g1,g2`` rows, numbers as Python's repr (round-trip exact)."""
     lines = ["speed_mps,f1,f2,f3,f4,g1,g2"]
-    for v, f, g in zip(speeds, F_total, G):
+    for v, f, g in zip(speeds, F_total, G, strict=True):
         lines.append(",".join(repr(float(x)) for x in (v, *f, *g)))
     return "\n".join(lines) + "\n"
 
@@ -44,7 +44,7 @@ def c_header(name: str, content_hash: str, speeds: Sequence[float], F_total: Row
     def lit(x: float) -> str:
         return f"{float(x):.9g}f" if ("e" in f"{float(x):.9g}" or "." in f"{float(x):.9g}") else f"{float(x):.9g}.0f"
 
-    rows = ",\n".join("    {" + ", ".join(lit(x) for x in (v, *f, *g)) + "}" for v, f, g in zip(speeds, F_total, G))
+    rows = ",\n".join("    {" + ", ".join(lit(x) for x in (v, *f, *g)) + "}" for v, f, g in zip(speeds, F_total, G, strict=True))
     return (
         f"/* RefBike gain table \"{name.replace('*/', '* /')}\"\n"
         f" * sha256 {content_hash}\n"

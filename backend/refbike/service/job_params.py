@@ -96,7 +96,8 @@ class PerturbationIn(Strict):
 
     kind: Literal["impulse", "sine", "none"] = Field(description="impulse: lean-torque pushes; sine: hand-torque sine")
     amplitude: float | None = Field(default=None, gt=0, le=50, description="N m (default 40 for a 0.1 s impulse, 1 for a sine)")
-    duration_s: float | None = Field(default=None, gt=0, le=MAX_DURATION_S, description="one impulse's length (default 0.1 s) or the sine's")
+    duration_s: float | None = Field(default=None, gt=0, le=MAX_DURATION_S,
+                                     description="one impulse's length (default 0.1 s) or the sine's")
     every_s: float | None = Field(default=None, ge=1, le=600, description="impulse period, s (default 8)")
     first_s: float | None = Field(default=None, ge=0, le=600, description="first perturbation after this many seconds (default 3.5)")
     frequency_hz: float | None = Field(default=None, gt=0, le=100, description="sine frequency (default: the trial's)")
@@ -112,7 +113,7 @@ class RecordingIn(Strict):
     legacy_csv: bool | None = Field(default=None, description="record the plain CSV stream; default: the device's notes say `legacy-csv`")
 
     @model_validator(mode="after")
-    def _sine_needs_frequency(self) -> "RecordingIn":
+    def _sine_needs_frequency(self) -> RecordingIn:
         if self.kind == "sine" and self.frequency_hz is None:
             raise ValueError("frequency_hz: a sine trial needs its frequency")
         if self.kind == "impulse" and self.frequency_hz is not None:

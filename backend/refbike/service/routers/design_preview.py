@@ -28,7 +28,8 @@ class DesignPreviewIn(Strict):
     suggest: bool = Field(default=True, description="also rank dependent sets that match at all speeds")
 
 
-@router.post("/design-preview", summary="Solve a reference without storing it: values, residual per speed, feasibility, suggested dependent sets, eigenvalues of plant, reference and loops")
+@router.post("/design-preview", summary="Solve a reference without storing it: values, residual per speed, feasibility, "
+                                        "suggested dependent sets, eigenvalues of plant, reference and loops")
 def design_preview(body: DesignPreviewIn, _: Reader, db: SessionDep) -> dict:
     plant = parameter_set_from_dict(repo.bicycle_revision(db, body.bicycle_id, body.plant_version).document)
     sil = SilController(body.sil.v_avg, body.sil.k_low, body.sil.k_high) if body.sil else NO_SIL

@@ -26,8 +26,10 @@ def design_theory(design_id: IdPath, _: Reader, db: SessionDep,
     return theory(design, SilController(v_avg=v_avg, k_low=k_low, k_high=k_high), grid, bode_speed, f)
 
 
-@router.get("/designs/{design_id}/gains", summary="Model-matching + SIL gains tabulated for the bike (to review, then store as a gain table)")
-def design_gains(design_id: IdPath, _: Reader, db: SessionDep, v_min: float = Query(1.0, gt=0, le=30), v_max: float = Query(8.0, gt=0, le=30),
+@router.get("/designs/{design_id}/gains",
+            summary="Model-matching + SIL gains tabulated for the bike (to review, then store as a gain table)")
+def design_gains(design_id: IdPath, _: Reader, db: SessionDep,
+                 v_min: float = Query(1.0, gt=0, le=30), v_max: float = Query(8.0, gt=0, le=30),
                  tolerance: float = Query(0.01, gt=0, le=0.5), version: int | None = Query(None, ge=1, le=MAX_ID),
                  v_avg: float = Query(THESIS_SIL.v_avg, gt=0, le=30), k_low: float = Query(THESIS_SIL.k_low, ge=0, le=1000),
                  k_high: float = Query(THESIS_SIL.k_high, ge=0, le=1000)) -> dict:

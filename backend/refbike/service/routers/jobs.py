@@ -8,9 +8,11 @@ from sqlalchemy import select
 from refbike.service.auth import allowed
 from refbike.service.deps import CurrentUser, DesignerUser, Reader, SessionDep, TrialsUser
 from refbike.service.job_params import DiagnosisParams
-from refbike.service.job_queue import cancel_job as cancel, get_job as load_job, submit_job
+from refbike.service.job_queue import cancel_job as cancel
+from refbike.service.job_queue import get_job as load_job
+from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import DiagnosisIn, DiagnosisOut, JobIn, JobOut, IdPath
+from refbike.service.schemas import DiagnosisIn, DiagnosisOut, IdPath, JobIn, JobOut
 from refbike.service.serializers import diagnosis_out, job_out
 from refbike.store import repositories as repo
 from refbike.store.models import DiagnosisRun, Job, StoredTrial
@@ -20,14 +22,16 @@ router = APIRouter(tags=["jobs"])
 
 
 @router.get("/jobs", response_model=list[JobOut], summary="Jobs, newest first")
-def list_jobs(_: Reader, db: SessionDep, status: str | None = Query(default=None, max_length=16), limit: int = Query(default=100, ge=1, le=1000)) -> list[dict]:
+def list_jobs(_: Reader, db: SessionDep, status: str | None = Query(default=None, max_length=16),
+              limit: int = Query(default=100, ge=1, le=1000)) -> list[dict]:
     query = select(Job).order_by(Job.id.desc()).limit(max(1, min(limit, 1000)))
     if status:
         query = query.where(Job.status == status)
     return [job_out(j) for j in db.scalars(query)]
 
 
-@router.post("/jobs", response_model=JobOut, status_code=202, summary="Start a study: `sensitivity` (weave vs each parameter) or `match_sensitivity` (OAT + Sobol of a design)")
+@router.post("/jobs", response_model=JobOut, status_code=202,
+             summary="Start a study: `sensitivity` (weave vs each parameter) or `match_sensitivity` (OAT + Sobol of a design)")
 def create_job(body: JobIn, user: DesignerUser, db: SessionDep) -> dict:
     repo.bicycle_revision(db, body.params.bicycle_id, body.params.version)
     job = submit_job(db, body.kind, body.params, user.id)

@@ -16,7 +16,8 @@ from sqlalchemy import select
 from refbike.service.auth import PERMISSIONS, allowed
 from refbike.service.deps import CurrentUser, SessionDep
 from refbike.service.job_params import RecordingIn, RecordParams
-from refbike.service.job_queue import expire_leases, stop_recording as stop, submit_job
+from refbike.service.job_queue import expire_leases, submit_job
+from refbike.service.job_queue import stop_recording as stop
 from refbike.service.problems import Problem
 from refbike.service.schemas import IdPath, JobOut
 from refbike.service.serializers import job_out

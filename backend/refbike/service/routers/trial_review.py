@@ -7,7 +7,8 @@ from fastapi import APIRouter, Query
 from refbike.service.deps import Reader, SessionDep
 from refbike.service.errors import Invalid
 from refbike.service.schemas import IdPath
-from refbike.service.trial_review import review_markers as markers, trial_series as series
+from refbike.service.trial_review import review_markers as markers
+from refbike.service.trial_review import trial_series as series
 
 router = APIRouter(prefix="/plots", tags=["plots"])
 
@@ -20,7 +21,8 @@ def trial_series(trial_id: IdPath, _: Reader, db: SessionDep,
 
 
 @router.get("/review", summary="Identified values of trials (weave eigenvalues, Bode gains) as markers for the theory plots")
-def review_markers(_: Reader, db: SessionDep, trial_ids: str | None = Query(None, max_length=20000, description="comma-separated; default every trial"),
+def review_markers(_: Reader, db: SessionDep,
+                   trial_ids: str | None = Query(None, max_length=20000, description="comma-separated; default every trial"),
                    method: str = Query("default", pattern="^(default|thesis)$")) -> dict:
     ids = None
     if trial_ids:

@@ -13,9 +13,10 @@ from refbike.service.deps import Reader, SessionDep, SettingsDep, TrialsUser
 from refbike.service.job_params import AnalysisParams
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
-from refbike.service.trial_store import get_trial as load_trial, store_trial
-from refbike.service.schemas import AnalysisIn, AnalysisOut, ReviewIn, ReviewOut, TrialOut, IdPath
+from refbike.service.schemas import AnalysisIn, AnalysisOut, IdPath, ReviewIn, ReviewOut, TrialOut
 from refbike.service.serializers import analysis_out, review_out, trial_out
+from refbike.service.trial_store import get_trial as load_trial
+from refbike.service.trial_store import store_trial
 from refbike.store.models import Analysis, StoredTrial, TrialReview
 from refbike.store.repositories import NotFound
 

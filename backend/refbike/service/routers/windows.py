@@ -23,7 +23,8 @@ router = APIRouter(tags=["trials"])
 
 class WindowsIn(Strict):
     windows: list[tuple[int, int]] | None = Field(
-        max_length=MAX_WINDOWS, description="[[start, stop], ...] rows (start inclusive, stop exclusive); null: back to the detected windows")
+        max_length=MAX_WINDOWS,
+        description="[[start, stop], ...] rows (start inclusive, stop exclusive); null: back to the detected windows")
     comment: str = Field(default="", max_length=2000)
 
 
