@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: serve test test-fast test-slow services lint install bench clean
+.PHONY: serve test test-fast test-slow services lint install bench clean pins stack
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -30,6 +30,10 @@ test-fast: $(STAMP) services
 test-slow: $(STAMP) services
 	$(PYTEST) -m slow
 
+# scripts/stack-smoke.sh (the compose services natively, minutes): selected only by -m stack
+stack: $(STAMP) services
+	$(BIN)/python -m pytest -m stack tests/deploy
+
 services:
 	bash scripts/ensure-services.sh
 	bash scripts/ensure-browser.sh
@@ -46,6 +50,11 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[test,bench]'
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+# newest releases into pyproject.toml's pins (lines marked "hold:" stay), then reinstall; run make test after
+pins:
+	$(PY) scripts/refresh-pins.py
+	$(MAKE) install
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import CHROMIUM, CHROMIUM_ARGS, PROJECT_ROOT, _free_port, _pw
+from conftest import PROJECT_ROOT, _free_port
 
 pytestmark = pytest.mark.slow
 
@@ -90,23 +90,20 @@ def test_the_installed_package_serves_the_ui_the_docs_and_its_migrations(install
 
 
 @pytest.mark.browser
-def test_swagger_ui_lists_the_routes_without_leaving_the_machine(installed: Installed) -> None:
-    if _pw is None or not CHROMIUM.exists():
-        pytest.skip("Chromium or playwright missing")
+def test_swagger_ui_lists_the_routes_without_leaving_the_machine(installed: Installed, browser) -> None:
     routes = json.loads(_get(installed.url + "/openapi.json")[2])["paths"]
     requests: list[str] = []
-    with _pw.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page()
-            page.on("request", lambda req: requests.append(req.url))
-            errors: list[str] = []
-            page.on("pageerror", lambda exc: errors.append(str(exc)))
-            page.goto(installed.url + "/docs")
-            page.wait_for_selector(".opblock", timeout=30_000)
-            shown = set(page.locator(".opblock-summary-path").evaluate_all("els => els.map(e => e.dataset.path)"))
-        finally:
-            browser.close()
+    errors: list[str] = []
+    context = browser.new_context()
+    try:
+        page = context.new_page()
+        page.on("request", lambda req: requests.append(req.url))
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.goto(installed.url + "/docs")
+        page.wait_for_selector(".opblock", timeout=30_000)
+        shown = set(page.locator(".opblock-summary-path").evaluate_all("els => els.map(e => e.dataset.path)"))
+    finally:
+        context.close()
     assert shown == set(routes) and len(shown) > 20
     assert not errors, errors
     outside = [u for u in requests if not u.startswith(installed.url + "/")]
