@@ -42,3 +42,17 @@ export function parseUncertainty(name, text) {
   const si = parts.map((v) => fromShown(name, v));
   return si.length === 1 ? si[0] : si;
 }
+
+// The parameters by body, in the benchmark paper's order (Meijaard et al. 2007, Table 1).
+export const BODIES = [
+  { key: "R", label: "Rear wheel", names: ["rR", "mR", "IRxx", "IRyy"] },
+  { key: "B", label: "Rear frame (with rider)", names: ["xB", "zB", "mB", "IBxx", "IBxz", "IByy", "IBzz"] },
+  { key: "H", label: "Front frame (handlebar and fork)", names: ["xH", "zH", "mH", "IHxx", "IHxz", "IHyy", "IHzz"] },
+  { key: "F", label: "Front wheel", names: ["rF", "mF", "IFxx", "IFyy"] },
+  { key: "geometry", label: "Geometry", names: ["w", "c", "lam"] },
+];
+// A short quantity name within its body ("inertia xx" rather than "rear frame inertia xx").
+export function shortLabel(name) {
+  const p = PARAMS.find((x) => x.name === name);
+  return p ? p.label.replace(/^(rear|front) (wheel|frame) /, "") : name;
+}

@@ -98,10 +98,17 @@ export const COLORS = { plant: "#6b7280", reference: "#0b5cad", off: "#d97706", 
 // Draw (or redraw) a Plotly figure; the div keeps .data/.layout for tests and hover.
 export function plot(div, traces, layout = {}, config = {}) {
   const base = {
-    margin: { l: 60, r: 20, t: 36, b: 48 }, hovermode: "closest", legend: { orientation: "h", y: -0.25 },
+    // the legend sits at the foot of the figure, below the x axis title (never over it); plotly
+    // grows the bottom margin to hold it
+    margin: { l: 60, r: 20, t: 36, b: 48 }, hovermode: "closest", legend: { orientation: "h", yref: "container", y: 0, yanchor: "bottom", x: 0 },
     font: { family: "system-ui, sans-serif", size: 13 },
   };
-  return Plotly.react(div, traces, { ...base, ...layout }, { responsive: true, displaylogo: false, ...config });
+  // every axis makes room for its tick labels (long category names are not cut off)
+  const axes = {};
+  for (const k of Object.keys(layout)) if (/^[xy]axis\d*$/.test(k)) axes[k] = { automargin: true, ...layout[k] };
+  if (!("xaxis" in axes)) axes.xaxis = { automargin: true };
+  if (!("yaxis" in axes)) axes.yaxis = { automargin: true };
+  return Plotly.react(div, traces, { ...base, ...layout, ...axes }, { responsive: true, displaylogo: false, ...config });
 }
 
 export function plotDiv(id, label, tall = false) {

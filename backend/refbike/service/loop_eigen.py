@@ -24,10 +24,18 @@ def pairs(z: np.ndarray) -> list[list[float | None]]:
 
 
 def eigen_traces(system: Any, speeds: np.ndarray) -> dict[str, Any]:
-    """Tracked eigenvalues as real and imaginary parts per speed (1/s), plus the labelled weave."""
-    sweep = eigen_sweep(system, speeds, critical_speeds=False)
+    """Tracked eigenvalues as real and imaginary parts per speed (1/s), the mode of each track (weave,
+    capsize, castor or other, Meijaard et al. 2007), the labelled weave, and the weave and capsize
+    critical speeds (m/s; None where the grid does not bracket them)."""
+    sweep = eigen_sweep(system, speeds, critical_speeds=True)
     eig = np.asarray(sweep.eigenvalues)
-    return {"real": eig.real.tolist(), "imag": eig.imag.tolist(), "weave": pairs(np.asarray(sweep.modes["weave"]))}
+    return {"real": eig.real.tolist(), "imag": eig.imag.tolist(), "labels": list(sweep.labels),
+            "weave": pairs(np.asarray(sweep.modes["weave"])),
+            "weave_speed": _finite(sweep.weave_speed), "capsize_speed": _finite(sweep.capsize_speed)}
+
+
+def _finite(v: float | None) -> float | None:
+    return float(v) if v is not None and np.isfinite(v) else None
 
 
 def loop_traces(plant: ParameterSet, solved: SolvedReference | None, sil: SilController, speeds: np.ndarray) -> dict[str, Any]:

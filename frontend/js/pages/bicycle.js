@@ -1,6 +1,7 @@
 // One bicycle: the parameter table editor (units, uncertainty, lam in degrees), history with diffs, export.
 import { api, ApiError } from "../api.js";
-import { h, field, table, errorBox, toast, plot, plotDiv, fmt, download, confirmDialog, COLORS } from "../ui.js";
+import { h, field, table, errorBox, toast, plot, plotDiv, fmt, download, confirmDialog, csv } from "../ui.js";
+import { MODE_COLORS, MODE_WORDS, criticalMarks, rangeOf } from "../eigen.js";
 import { PARAMS, shownUnit, toShown, fromShown, showNumber, showUncertainty, parseUncertainty } from "../params.js";
 
 export const title = "Bicycle";
@@ -11,8 +12,9 @@ export async function render(root, query) {
   const heading = h("h1", {});
   const editor = h("form", { class: "panel", "aria-labelledby": "editor-title", novalidate: true });
   const history = h("div", { class: "panel" });
-  const eig = plotDiv("bicycle-eig", "Open-loop eigenvalues of this bicycle against speed");
-  root.append(heading, h("div", { class: "grid2 wide-left" }, h("div", {}, editor), h("div", {}, h("div", { class: "panel" }, h("h2", {}, "Eigenvalues (open loop)"), eig), history)));
+  const eig = plotDiv("bicycle-eig", "Open-loop eigenvalues of this bicycle against speed, by mode (weave, capsize, castor)");
+  const eigDl = h("div", { class: "row" });
+  root.append(heading, h("div", { class: "grid2 wide-left" }, h("div", {}, editor), h("div", {}, h("div", { class: "panel" }, h("h2", {}, "Eigenvalues (open loop)"), eig, eigDl), history)));
 
   function drawEditor() {
     const doc = bike.current.document;
@@ -40,9 +42,9 @@ export async function render(root, query) {
       h("h2", { id: "editor-title" }, "Parameters"),
       h("p", { class: "muted" }, "SI units; the steer axis tilt λ is shown in degrees and stored in radians. Only fields you edit are rewritten."),
       field("Name", nameIn),
-      h("div", { class: "scroll" }, h("table", { id: "param-table" },
+      h("table", { id: "param-table" },
         h("thead", {}, h("tr", {}, ["Symbol", "Quantity", "Value", "Unit", "Uncertainty (± or −, +)"].map((t) => h("th", { scope: "col" }, t)))),
-        h("tbody", {}, rows))),
+        h("tbody", {}, rows)),
       h("div", { class: "row" }, field("Message", message), h("button", { type: "submit", id: "save-bicycle" }, "Save as new revision"),
         h("button", { type: "button", class: "secondary", id: "export-json", onclick: () => download(`${bike.name}.json`, JSON.stringify(doc, null, 1), "application/json") }, "Export JSON"),
         h("a", { class: "button secondary", id: "export-txt", href: `/api/bicycles/${id}/revisions/${bike.head_version}/benchmark.txt`, download: `${bike.name}Benchmark.txt` }, "Export Benchmark.txt")),
@@ -112,13 +114,27 @@ export async function render(root, query) {
 
   async function drawEigen() {
     const e = await api(`/bicycles/${id}/eigenvalues?speeds=0:10:101`);
+    // every root as a grey dot, and each labelled mode as a coloured line (BicycleParameters' style)
     const traces = [];
-    for (let k = 0; k < 4; k++) {
-      traces.push({ x: e.speeds, y: e.eigenvalues.map((r) => r[k][0]), mode: "markers", marker: { size: 4, color: COLORS.reference }, name: "real part", legendgroup: "re", showlegend: k === 0, hovertemplate: "v %{x:.2f} m/s<br>Re %{y:.3f} 1/s<extra></extra>" });
-      traces.push({ x: e.speeds, y: e.eigenvalues.map((r) => Math.abs(r[k][1])), mode: "markers", marker: { size: 4, color: COLORS.off, symbol: "x" }, name: "|imaginary part|", legendgroup: "im", showlegend: k === 0, hovertemplate: "v %{x:.2f} m/s<br>|Im| %{y:.3f} rad/s<extra></extra>" });
+    for (const [part, axis, idx] of [["real", "y", 0], ["imag", "y2", 1]]) {
+      traces.push({ x: e.speeds.flatMap((v) => [v, v, v, v]), y: e.eigenvalues.flatMap((r) => r.map((z) => z[idx])), yaxis: axis, mode: "markers",
+        marker: { size: 3, color: "#b8bec6" }, name: "every root", legendgroup: "all", showlegend: part === "real", meta: { mode: "all", part },
+        hovertemplate: `v %{x:.2f} m/s<br>${part === "real" ? "Re %{y:.3f} 1/s" : "Im %{y:.3f} rad/s"}<extra></extra>` });
+      for (const mode of ["weave", "capsize", "castor"]) {
+        const y = (e.modes[mode] || []).map((z) => (z ? z[idx] : null));
+        if (part === "imag" && y.every((v) => v === null || Math.abs(v) < 1e-9)) continue;
+        traces.push({ x: e.speeds, y, yaxis: axis, mode: "lines", name: MODE_WORDS[mode], legendgroup: mode, showlegend: part === "real",
+          line: { color: MODE_COLORS[mode], width: 2 }, meta: { mode, part }, connectgaps: false,
+          hovertemplate: `${mode}<br>v %{x:.2f} m/s<br>${part === "real" ? "Re %{y:.3f} 1/s" : "Im %{y:.3f} rad/s"}<extra></extra>` });
+      }
     }
-    await plot(eig, traces, { xaxis: { title: { text: "speed (m/s)" } }, yaxis: { title: { text: "eigenvalue (1/s)" }, range: [-10, 10] },
-      title: { text: `weave ${fmt(e.weave_speed)} m/s, capsize ${fmt(e.capsize_speed)} m/s`, font: { size: 13 } } });
+    const crit = criticalMarks([{ label: bike.name, weave_speed: e.weave_speed, capsize_speed: e.capsize_speed }], { xmin: e.speeds[0], xmax: e.speeds.at(-1) });
+    root.dataset.critical = JSON.stringify(crit.marks);
+    await plot(eig, traces, { grid: { rows: 2, columns: 1 }, height: 560, shapes: crit.shapes, annotations: crit.annotations,
+      xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" }, yaxis: { title: { text: "real part (1/s)" }, domain: [0.55, 1], range: rangeOf(traces, "y") },
+      yaxis2: { title: { text: "imaginary part (rad/s)" }, domain: [0, 0.45], range: rangeOf(traces, "y2") }, margin: { l: 60, r: 20, t: 20, b: 40 } });
+    eigDl.replaceChildren(h("button", { type: "button", class: "secondary", id: "download-eigen", onclick: () => download(`${bike.name}-eigenvalues.csv`, eigenCsv(e), "text/csv") },
+      "Download eigenvalues (CSV)"), " ", h("span", { class: "muted" }, `weave speed ${fmt(e.weave_speed)} m/s, capsize speed ${fmt(e.capsize_speed)} m/s`));
   }
 
   drawEditor();
@@ -148,4 +164,12 @@ function collect(doc, inputs, name) {
     }
   }
   return { name, parameters, uncertainty: Object.keys(uncertainty).length ? uncertainty : null, notes: doc.notes || "" };
+}
+
+// The eigenvalues with the mode names as column names, then every root in the sweep's order.
+function eigenCsv(e) {
+  const header = ["speed_mps", "weave_real", "weave_imag", "capsize_real", "castor_real", ...[1, 2, 3, 4].flatMap((k) => [`root${k}_real`, `root${k}_imag`])];
+  const rows = e.speeds.map((v, i) => [v, e.modes.weave?.[i]?.[0], e.modes.weave?.[i]?.[1], e.modes.capsize?.[i]?.[0], e.modes.castor?.[i]?.[0],
+    ...e.eigenvalues[i].flatMap((z) => z)]);
+  return csv(header, rows);
 }

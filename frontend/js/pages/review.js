@@ -59,7 +59,7 @@ export async function render(root, query, { go }) {
       marker: { color: COLORS.measured, size: 13, symbol: "star" }, meta: { highlight: highlight, part: k }, hovertemplate: `trial ${highlight}<br>${k} %{y:.3f}<extra></extra>` });
   }
   await plot(eig, traces, { grid: { rows: 2, columns: 1 }, height: 600, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" },
-    yaxis: { title: { text: "real part σ (1/s)" }, domain: [0.55, 1] }, yaxis2: { title: { text: "imaginary part ω (rad/s)" }, domain: [0, 0.45] }, legend: { orientation: "h", y: -0.12 } });
+    yaxis: { title: { text: "real part σ (1/s)" }, domain: [0.55, 1] }, yaxis2: { title: { text: "imaginary part ω (rad/s)" }, domain: [0, 0.45] } });
 
   // --- Bode
   const B = theory.bode;
