@@ -1,10 +1,11 @@
 // Thin client for /api: session cookie + CSRF header, RFC 9457 problem documents as ApiError.
 
+import { problemText } from "./words.js";
+
 export class ApiError extends Error {
   constructor(status, problem) {
     const p = problem || {};
-    const where = p.field ? ` (field: ${p.field})` : "";
-    super(`${p.title || "HTTP " + status}: ${p.detail || ""}${where}`.trim());
+    super(problemText(status, p));
     this.status = status;
     this.problem = p;
   }
@@ -16,7 +17,10 @@ export function csrfToken() {
 }
 
 function problemOf(text) {
-  try { return JSON.parse(text); } catch { return { detail: text }; }
+  try {
+    const p = JSON.parse(text);
+    return p && typeof p === "object" && !Array.isArray(p) ? p : { detail: "the server's answer could not be read" };
+  } catch { return { detail: text && text.length < 300 && !/[<{]/.test(text) ? text : "the server's answer could not be read" }; }
 }
 
 export async function api(path, { method = "GET", body, signal, raw = false } = {}) {

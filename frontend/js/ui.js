@@ -117,3 +117,27 @@ export function plotDiv(id, label, tall = false) {
 
 // Mark a page ready for tests and screen readers once its data is drawn.
 export function markReady(el, name) { el.dataset.ready = name; }
+
+// A job's progress for people: the stage in words, the share done, the time so far and an estimate
+// of the time left (from the rate since the job started; none until there is a rate to go by).
+// `words` turns the stage message into words. Returns {percent, text}.
+export function progressWords(job, words = (m) => m) {
+  const pct = Math.round(100 * (job.progress || 0));
+  if (job.status === "queued") return { percent: 0, text: "waiting for a free worker…" };
+  if (job.status !== "running") return { percent: job.status === "succeeded" ? 100 : pct, text: `${job.status}${job.message ? `: ${words(job.message)}` : ""}` };
+  const started = job.started_at ? Date.parse(job.started_at) : NaN;
+  const elapsed = Number.isFinite(started) ? Math.max(0, (Date.now() - started) / 1000) : null;
+  let left = "";
+  if (elapsed !== null && job.progress >= 0.05 && job.progress < 1) {
+    const rest = elapsed * (1 - job.progress) / job.progress;
+    left = `, about ${duration(rest)} left`;
+  } else if (elapsed !== null && elapsed > 3) left = ", estimating the time left…";
+  return { percent: pct, text: `${words(job.message) || "working"} (${pct} %${elapsed !== null ? `, ${duration(elapsed)} so far` : ""}${left})` };
+}
+
+export function duration(s) {
+  if (!Number.isFinite(s)) return "?";
+  if (s < 60) return `${Math.max(1, Math.round(s))} s`;
+  const m = Math.floor(s / 60), r = Math.round(s % 60);
+  return r ? `${m} min ${r} s` : `${m} min`;
+}

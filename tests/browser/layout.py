@@ -15,7 +15,14 @@ _OVERLAPS_JS = """
 () => {
   const root = document.getElementById('page') || document.body;
   const boxes = [];
-  const visible = (el) => { const s = getComputedStyle(el); return s.visibility !== 'hidden' && s.display !== 'none' && Number(s.opacity) > 0.05; };
+  const visible = (el) => {
+    const s = getComputedStyle(el);
+    if (s.visibility === 'hidden' || s.display === 'none' || Number(s.opacity) <= 0.05) return false;
+    // plotly's hover toolbar, and the body of a closed <details>, are not drawn
+    if (el.closest('.modebar-container')) return false;
+    const d = el.closest('details');
+    return !d || d.open || !!el.closest('summary');
+  };
   // what is scrolled out of a box is not drawn: clip each box by its scrolling ancestors
   const clip = (el, r) => {
     let [l, t, rt, b] = [r.left, r.top, r.right, r.bottom];

@@ -2,6 +2,8 @@
 // theory for matching off and on with the identified trial values as markers (thesis Figures 3-7 to 3-9).
 import { api } from "../api.js";
 import { h, field, errorBox, plot, plotDiv, fmt, COLORS, csv, download } from "../ui.js";
+import { MODE_COLORS, criticalMarks, rangeOf } from "../eigen.js";
+import { THEORY_WORDS, theoryNote } from "../words.js";
 
 export const title = "Review";
 
@@ -26,10 +28,22 @@ export async function render(root, query, { go }) {
     h("div", { class: "panel" }, h("h2", {}, "Weave eigenvalue against speed"), eig),
     h("div", { class: "grid2" }, h("div", { class: "panel" }, h("h2", {}, "Steer torque → lean rate"), lean), h("div", { class: "panel" }, h("h2", {}, "Steer torque → fork angle"), fork)));
 
-  const [theory, markers] = await Promise.all([
+  const [theory, markers, runs] = await Promise.all([
     api(`/plots/designs/${designId}/theory?speeds=1:6:51&bode_speed=${Number(bodeSpeed.value)}`),
     api("/plots/review"),
+    api("/diagnosis-runs"),
   ]);
+  // the same design as the diagnosis sees it (sampled loop through the trials' estimator), when a run has it
+  const run = runs.find((r) => r.design_revision?.design_id === designId && r.job?.status === "succeeded");
+  const sampled = run ? (await api(`/diagnosis-runs/${run.id}`)).job?.result?.comparison?.weave || [] : [];
+  const theorySel = h("select", { id: "review-theory" }, h("option", { value: "continuous" }, THEORY_WORDS.continuous),
+    h("option", { value: "sampled", disabled: !sampled.length }, sampled.length ? `${THEORY_WORDS.sampled} (diagnosis run ${run.id})` : `${THEORY_WORDS.sampled} (run a diagnosis of this design first)`),
+    h("option", { value: "both", disabled: !sampled.length }, "both"));
+  theorySel.value = query.theory && sampled.length ? query.theory : "continuous";
+  theorySel.addEventListener("change", () => drawEig());
+  dl.before(field("Theory shown", theorySel));
+  root.querySelector("#review-note")?.remove();
+  status.after(theoryNote("review-note"));
   const hl = highlight ? [...markers.weave, ...markers.bode].filter((m) => m.trial_id === highlight) : [];
   status.replaceChildren(h("p", {}, `${markers.weave.length} weave fits and ${markers.bode.length} Bode points from trials`,
     markers.skipped.length ? h("span", { class: "warn" }, ` · ${markers.skipped.length} trials skipped (${markers.skipped.map((s) => `${s.filename}: ${s.reason}`).join("; ")})`) : "",
@@ -37,11 +51,37 @@ export async function render(root, query, { go }) {
 
   // --- eigenvalues
   const E = theory.eigen;
+  const CONT = [["off", "weave, matching off", COLORS.off, "solid"], ["on", "weave, matching on", COLORS.on, "solid"], ["reference_sil", "weave, reference + SIL", COLORS.reference_sil, "dot"]];
+  async function drawEig() {
+  const which = theorySel.value;
   const traces = [];
-  for (const [key, label, color, dash] of [["off", "theory, matching off", COLORS.off, "solid"], ["on", "theory, matching on", COLORS.on, "solid"], ["reference_sil", "reference + SIL", COLORS.reference_sil, "dot"]]) {
-    for (const [part, axis, idx] of [["real", "y", 0], ["imag", "y2", 1]]) {
-      traces.push({ x: E.speeds, y: E[key].weave.map((p) => p[idx]), yaxis: axis, mode: "lines", name: label, legendgroup: key, showlegend: part === "real",
-        line: { color, dash, width: 2 }, meta: { theory: key, part }, hovertemplate: `${label}<br>v %{x:.2f} m/s<br>${part === "real" ? "σ" : "ω"} %{y:.3f}<extra></extra>` });
+  if (which !== "sampled") {
+    for (const [key, label, color, dash] of CONT) {
+      for (const [part, axis, idx] of [["real", "y", 0], ["imag", "y2", 1]]) {
+        traces.push({ x: E.speeds, y: E[key].weave.map((p) => p[idx]), yaxis: axis, mode: "lines", name: `${label} (continuous model)`, legendgroup: key, showlegend: part === "real",
+          line: { color, dash, width: 2 }, meta: { theory: key, part, mode: "weave" }, hovertemplate: `${label}, continuous model<br>v %{x:.2f} m/s<br>${part === "real" ? "σ %{y:.3f} 1/s" : "ω %{y:.3f} rad/s"}<extra></extra>` });
+      }
+    }
+    // the other roots of the two loops the trials ran with, so every root is on the axes
+    for (const [key, words] of [["off", "matching off"], ["on", "matching on"]]) {
+      const labels = E[key].labels || [];
+      for (const mode of ["capsize", "castor"]) {
+        const k = labels.indexOf(mode);
+        if (k < 0) continue;
+        traces.push({ x: E.speeds, y: E[key].real.map((r) => r[k]), yaxis: "y", mode: "lines", name: `${mode}, ${words}`, legendgroup: `${key}-${mode}`,
+          line: { color: MODE_COLORS[mode], dash: key === "off" ? "dot" : "solid", width: 1.5 }, meta: { theory: key, part: "real", mode },
+          hovertemplate: `${mode}, ${words}<br>v %{x:.2f} m/s<br>Re %{y:.3f} 1/s<extra></extra>` });
+      }
+    }
+  }
+  if (which !== "continuous") {
+    for (const [ctl, [key, color, label]] of Object.entries(CTL)) {
+      const rows = sampled.filter((w) => w.controller === ctl);
+      for (const [part, axis, k] of [["real", "y", "sigma"], ["imag", "y2", "omega"]]) {
+        traces.push({ x: rows.map((w) => w.speed_mps), y: rows.map((w) => w.nominal[k]), yaxis: axis, mode: "lines+markers", name: `weave, ${label} (${THEORY_WORDS.sampled})`,
+          legendgroup: `s-${key}`, showlegend: part === "real", line: { color, dash: "dash", width: 2 }, marker: { symbol: "diamond", size: 7, color },
+          meta: { sampled: key, part }, hovertemplate: `${label}, ${THEORY_WORDS.sampled}<br>v %{x:.2f} m/s<br>${part === "real" ? "σ %{y:.3f} 1/s" : "ω %{y:.3f} rad/s"}<extra></extra>` });
+      }
     }
   }
   for (const [ctl, [key, color, label]] of Object.entries(CTL)) {
@@ -58,8 +98,16 @@ export async function render(root, query, { go }) {
     traces.push({ x: hw.map((m) => m.speed_mps), y: hw.map((m) => m[k]), yaxis: axis, mode: "markers", name: `trial ${highlight}`, showlegend: axis === "y",
       marker: { color: COLORS.measured, size: 13, symbol: "star" }, meta: { highlight: highlight, part: k }, hovertemplate: `trial ${highlight}<br>${k} %{y:.3f}<extra></extra>` });
   }
-  await plot(eig, traces, { grid: { rows: 2, columns: 1 }, height: 600, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" },
-    yaxis: { title: { text: "real part σ (1/s)" }, domain: [0.55, 1] }, yaxis2: { title: { text: "imaginary part ω (rad/s)" }, domain: [0, 0.45] } });
+  const crit = which === "sampled" ? { shapes: [], annotations: [], marks: [] }
+    : criticalMarks([["off", "matching off"], ["on", "matching on"]].map(([k, label]) => ({ label, weave_speed: E[k].weave_speed, capsize_speed: E[k].capsize_speed })),
+      { xmin: E.speeds[0], xmax: E.speeds.at(-1) });
+  root.dataset.critical = JSON.stringify(crit.marks);
+  await plot(eig, traces, { grid: { rows: 2, columns: 1 }, height: 640, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" }, shapes: crit.shapes, annotations: crit.annotations,
+    yaxis: { title: { text: "real part σ (1/s)" }, domain: [0.55, 1], range: rangeOf(traces, "y") }, yaxis2: { title: { text: "imaginary part ω (rad/s)" }, domain: [0, 0.45], range: rangeOf(traces, "y2") },
+    margin: { l: 60, r: 20, t: 20, b: 40 } });
+  root.dataset.theory = which;
+  }
+  await drawEig();
 
   // --- Bode
   const B = theory.bode;

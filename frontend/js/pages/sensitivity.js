@@ -2,6 +2,7 @@
 // 4-1 to 4-3, one-at-a-time) next to the Sobol indices (all parameters wrong at once), and the
 // measurement precision that keeps the match within a chosen tolerance. Runs `match_sensitivity`.
 import { api, waitForJob } from "../api.js";
+import { jobErrorText } from "../words.js";
 import { h, field, table, errorBox, plot, plotDiv, fmt, markReady } from "../ui.js";
 import { PARAMS, shownUnit, toShown } from "../params.js";
 
@@ -82,7 +83,7 @@ export async function render(root, query, { go }) {
       cancelBtn.disabled = true;
       if (stopped) return;
       if (done.status === "succeeded") go("sensitivity", { job: done.id });
-      else stat.replaceChildren(h("span", { class: done.status === "cancelled" ? "warn" : "bad" }, `job ${done.id} ${done.status}${done.error ? ": " + (done.error.message || JSON.stringify(done.error)) : ""}`));
+      else stat.replaceChildren(h("span", { class: done.status === "cancelled" ? "warn" : "bad" }, `job ${done.id} ${done.status}${done.error ? ": " + jobErrorText(done) : ""}`));
     } catch (err) { stat.replaceChildren(errorBox(err)); }
     finally { runBtn.disabled = false; }
   });
@@ -123,7 +124,7 @@ async function drawReport(box, job, designs) {
   box.append(h("div", { class: "panel" }, h("h2", {}, `Study ${job.id}`),
     h("p", {}, `job ${job.status}`, job.params?.options?.design ? ` · design ${designName(designs, job.params.options.design.id)} v${job.params.options.design.version}` : "",
       r ? ` · bicycle ${r.bicycle_id} v${r.version} · ${r.setup.names.length} parameters · Sobol N ${r.sobol?.n_base ?? "–"} (${r.sobol?.n_samples ?? 0} plants) · ${fmt(r.timing_s?.total, 3)} s on ${r.cluster?.workers ?? "?"} workers` : "",
-      job.error ? h("span", { class: "bad" }, ` · ${job.error.message || JSON.stringify(job.error)}`) : "")));
+      job.error ? h("span", { class: "bad" }, ` · ${jobErrorText(job)}`) : "")));
   if (!r) return;
   const rankSel = h("select", { id: "sens-rank-by" }, RANK_BY.map((o) => h("option", { value: o.key, selected: o.key === "max_error" }, o.label)));
   const plots = METRICS.map((m) => plotDiv(`sens-plot-${m.key}`, `${m.label}: one-at-a-time summaries and Sobol indices per parameter`, true));

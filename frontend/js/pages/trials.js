@@ -52,7 +52,7 @@ export async function render(root, query, { go }) {
         ok += 1; lastId = t.id;
         msg.append(h("p", { class: "ok" }, `${f.name}: stored as trial ${t.id} (${t.kind || "kind unknown"}, ${t.meta.rows} rows)`));
       } catch (err) {
-        msg.append(h("div", { class: "error", role: "alert" }, `${f.name}: ${err.problem?.detail || err.message}`, err.problem?.field ? ` [at ${err.problem.field}]` : ""));
+        msg.append(h("div", { class: "error", role: "alert" }, `${f.name}: ${err.message}`));
       }
       done += f.size;
     }
