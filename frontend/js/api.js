@@ -46,9 +46,11 @@ export function upload(path, formData, onProgress) {
     const xhr = new XMLHttpRequest();
     xhr.open("POST", "/api" + path);
     xhr.setRequestHeader("X-CSRF-Token", csrfToken());
-    xhr.upload.onprogress = (e) => { if (e.lengthComputable) onProgress(e.loaded / e.total); };
+    // onProgress(1) once every byte is sent; the server's parsing follows until the answer arrives
+    xhr.upload.onprogress = (e) => { if (e.lengthComputable && e.loaded < e.total) onProgress(e.loaded / e.total); };
+    xhr.upload.onload = () => onProgress(1);
     xhr.onload = () => {
-      if (xhr.status >= 200 && xhr.status < 300) { onProgress(1); resolve(JSON.parse(xhr.responseText)); }
+      if (xhr.status >= 200 && xhr.status < 300) resolve(JSON.parse(xhr.responseText));
       else reject(new ApiError(xhr.status, problemOf(xhr.responseText)));
     };
     xhr.onerror = () => reject(new ApiError(0, { title: "Network error", detail: "the upload did not reach the server" }));

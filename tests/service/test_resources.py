@@ -169,6 +169,14 @@ def test_push_to_the_simulated_bike_activates_the_table(env: Env) -> None:
         assert done["outcome"] == "succeeded", done
         job = c.get(f"/api/jobs/{done['job_id']}", headers=h).json()
         assert job["result"]["result"]["outcome"] == "activated" and job["result"]["result"]["who"] == "designer"
+        # a push that passed shows the gate's report (every check, its value and limit) and the table's one hash
+        for shown in (push, done, c.get("/api/pushes", headers=h).json()[0]):
+            assert shown["table_hash"] == table["content_hash"]
+            assert shown["safety"]["passed"] is True
+            assert {k["name"] for k in shown["safety"]["checks"]} >= {"stability", "gain_limits", "perturbation_torque"}
+            assert all({"value", "limit", "message", "passed"} <= set(k) for k in shown["safety"]["checks"])
+        assert table["content_hash"][:12] in done["detail"]
+        assert job["result"]["table_hash"] == table["content_hash"] and "table_hash" not in job["result"]["result"]
 
 
 def _design_table(env: Env) -> dict:

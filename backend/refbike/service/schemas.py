@@ -257,6 +257,9 @@ class PushOut(BaseModel):
     outcome: Literal["pending", "succeeded", "failed", "unconfirmed", "not_sent"]
     detail: str
     job_id: int | None = None
+    table_hash: str | None = Field(default=None, description="the pushed table's content_hash (the one every page shows)")
+    safety: dict[str, Any] | None = Field(default=None, description="the safety gate's report: passed, and each check's "
+                                          "name, passed, message, value and limit")
 
 
 # --- trials, analyses, diagnosis, jobs ----------------------------------------------------------

@@ -66,10 +66,11 @@ def device_out(d: Device) -> dict[str, Any]:
             "retired": d.retired, "created_at": d.created_at}
 
 
-def push_out(p: Push, job_id: int | None = None) -> dict[str, Any]:
+def push_out(p: Push, job_id: int | None = None, table_hash: str | None = None,
+             safety: dict[str, Any] | None = None) -> dict[str, Any]:
     return {"id": p.id, "device_id": p.device_id, "gain_table_id": p.gain_table_id, "user_id": p.user_id,
             "created_at": p.created_at, "finished_at": p.finished_at, "outcome": p.outcome, "detail": p.detail,
-            "job_id": job_id}
+            "job_id": job_id, "table_hash": table_hash, "safety": safety}
 
 
 def trial_out(t: StoredTrial) -> dict[str, Any]:

@@ -1,6 +1,20 @@
 // Gain tables: compute from a design, gains against speed, downloads, and the push to a bike (confirm, progress, status).
 import { api, waitForJob } from "../api.js";
-import { h, field, table, errorBox, toast, plot, plotDiv, fmt, confirmDialog } from "../ui.js";
+import { h, field, table, errorBox, toast, plot, plotDiv, fmt, confirmDialog, progressWords } from "../ui.js";
+
+const CHECK_WORDS = { stability: "stable wherever the intended loop is", gain_limits: "every gain within its limit", perturbation_torque: "motor torque after a push within the motor's limit" };
+const hash12 = (x) => (x ? String(x).slice(0, 12) : "–");
+
+// The safety gate's report: each check, passed or not, with its value and limit.
+export function safetyTable(report, id) {
+  if (!report) return h("p", { class: "muted", id }, "No safety report for this push.");
+  return h("div", { id, class: "safety" }, h("p", {}, "Safety gate: ", h("span", { class: `badge ${report.passed ? "ok" : "bad"}` }, report.passed ? "passed" : "refused")),
+    table([
+      { label: "Check", render: (c) => `${CHECK_WORDS[c.name] || c.name.replace(/_/g, " ")}` },
+      { label: "Result", render: (c) => h("span", { class: c.passed ? "ok" : "bad" }, c.passed ? "passed" : "failed") },
+      { label: "Value", num: true, render: (c) => fmt(c.value) }, { label: "Limit", num: true, render: (c) => fmt(c.limit) },
+      { label: "Detail", render: (c) => h("span", { class: "muted small" }, c.message) }], report.checks || []));
+}
 
 export const title = "Gain tables";
 const NAMES = ["f1 (φ)", "f2 (δ)", "f3 (φ̇)", "f4 (δ̇)", "g1 (T_φ)", "g2 (T_δ)"];
@@ -31,7 +45,7 @@ export async function render(root, query, { go }) {
 
   const list = h("div", { class: "panel" }, h("h2", {}, "Stored tables"), tables.length ? table([
     { label: "Id", key: "id", num: true }, { label: "Name", render: (t) => h("a", { href: `#/gains?table=${t.id}` }, t.name) },
-    { label: "Rows", num: true, render: (t) => t.speeds.length }, { label: "sha256", render: (t) => h("code", {}, t.content_hash.slice(0, 12)) },
+    { label: "Rows", num: true, render: (t) => t.speeds.length }, { label: "Table sha256", render: (t) => h("code", {}, hash12(t.content_hash)) },
     { label: "Design", render: (t) => (t.design_revision ? `${t.design_revision.design_id} v${t.design_revision.version}` : "–") },
   ], tables, { rowAttrs: (t) => ({ class: t.id === selId ? "highlight" : "" }) }) : h("p", { class: "muted" }, "No gain tables yet."));
 
@@ -41,7 +55,8 @@ export async function render(root, query, { go }) {
 
   const gp = plotDiv("gains-plot", "Gains against speed");
   const dls = h("p", {}, "Download: ", ...["csv", "json", "h"].flatMap((f) => [h("a", { href: `/api/gain-tables/${chosen.id}/download/${f}`, download: "" }, f === "h" ? "C header" : f.toUpperCase()), " "]));
-  detail.append(h("div", { class: "panel" }, h("h2", {}, `Table ${chosen.id}: ${chosen.name}`), h("p", { class: "muted" }, chosen.notes || ""), dls, gp));
+  detail.append(h("div", { class: "panel" }, h("h2", {}, `Table ${chosen.id}: ${chosen.name}`), h("p", {}, "sha256 ", h("code", { id: "table-hash" }, hash12(chosen.content_hash))),
+    h("p", { class: "muted" }, chosen.notes || ""), dls, gp));
   const cols = chosen.speeds.map((_, i) => [...chosen.F_total[i], ...chosen.G[i]]);
   await plot(gp, NAMES.map((n, j) => ({ x: chosen.speeds, y: cols.map((r) => r[j]), name: n, mode: "lines+markers", yaxis: j < 4 ? "y" : "y2", meta: { gain: n },
     hovertemplate: `${n}<br>v %{x:.2f} m/s<br>%{y:.4g}<extra></extra>` })), {
@@ -69,24 +84,35 @@ export async function render(root, query, { go }) {
   }
   devSel.addEventListener("change", checkReach);
   checkReach();
+  const gate = h("div", { id: "push-gate" });
   const dname = h("input", { id: "device-name", placeholder: "name" });
   const durl = h("input", { id: "device-url", placeholder: "socket://127.0.0.1:5760", size: 26 });
-  const dmsg = h("div", {});
+  const dmsg = h("div", { id: "device-message" });
   const addDev = h("form", { class: "row" }, field("Device name", dname), field("Serial URL", durl), h("button", { type: "submit", class: "secondary" }, "Register device"), dmsg);
   addDev.addEventListener("submit", async (e) => {
     e.preventDefault();
-    try { await api("/devices", { method: "POST", body: { name: dname.value, serial_url: durl.value } }); go("gains", { table: chosen.id, t: Date.now() }); }
+    // a serial URL names its kind: socket://host:port, rfc2217://…, loop:// or a device path
+    const url = durl.value.trim();
+    if (!/^([a-z][a-z0-9+.-]*:\/\/.+|loop:\/\/|\/dev\/\S+|COM\d+)$/i.test(url)) {
+      dmsg.replaceChildren(errorBox(`"${url || "(empty)"}" is not a serial URL: give e.g. socket://127.0.0.1:5760, rfc2217://host:port, loop:// or /dev/ttyACM0.`));
+      durl.classList.add("invalid"); durl.focus(); return;
+    }
+    durl.classList.remove("invalid");
+    try { await api("/devices", { method: "POST", body: { name: dname.value, serial_url: url } }); go("gains", { table: chosen.id, t: Date.now() }); }
     catch (err) { dmsg.replaceChildren(errorBox(err)); }
   });
   detail.append(h("div", { class: "panel" }, h("h2", {}, "Push to a bike"),
-    h("div", { class: "row" }, field("Device", devSel), reach, pushBtn, bar, pstat), history, h("h3", {}, "Register a device"), addDev));
+    h("div", { class: "row" }, field("Device", devSel), reach, pushBtn, bar, pstat), gate, history, h("h3", {}, "Register a device"), addDev));
 
   async function drawHistory() {
     const pushes = await api("/pushes");
     const mine = pushes.filter((p) => p.gain_table_id === chosen.id);
-    history.replaceChildren(mine.length ? table([{ label: "Push", key: "id", num: true }, { label: "Device", key: "device_id", num: true },
+    const devName = (id) => devices.find((d) => d.id === id)?.name || `device ${id}`;
+    history.replaceChildren(mine.length ? table([{ label: "Push", key: "id", num: true }, { label: "Device", render: (p) => devName(p.device_id) },
       { label: "When", render: (p) => new Date(p.created_at).toLocaleString() },
-      { label: "Outcome", render: (p) => h("span", { class: `badge ${p.outcome === "succeeded" ? "ok" : p.outcome === "failed" ? "bad" : "warn"}` }, p.outcome) },
+      { label: "Table sha256", render: (p) => h("code", {}, hash12(p.table_hash || chosen.content_hash)) },
+      { label: "Outcome", render: (p) => h("span", { class: `badge ${p.outcome === "succeeded" ? "ok" : p.outcome === "failed" ? "bad" : "warn"}` }, p.outcome.replace(/_/g, " ")) },
+      { label: "Safety gate", render: (p) => (p.safety ? h("details", {}, h("summary", {}, p.safety.passed ? "passed" : "refused"), safetyTable(p.safety)) : h("span", { class: "muted" }, p.outcome === "not_sent" ? "refused" : "–")) },
       { label: "Detail", key: "detail" }], mine) : h("p", { class: "muted" }, "Never pushed."));
   }
   pushBtn.addEventListener("click", async () => {
@@ -101,12 +127,16 @@ export async function render(root, query, { go }) {
     try {
       const push = await api(`/devices/${dev.id}/pushes`, { method: "POST", body: { gain_table_id: chosen.id,
         confirm_device: typed.value, confirm_table_hash: chosen.content_hash.slice(0, 12) } });
-      const job = await waitForJob(push.job_id, (j) => { bar.value = Math.round(100 * j.progress); pstat.textContent = `${j.status}: ${j.message || ""}`; });
+      gate.replaceChildren(safetyTable(push.safety, "push-safety"));
+      const job = await waitForJob(push.job_id, (j) => { const p = progressWords(j); bar.value = p.percent; pstat.textContent = p.text; });
       const final = await api(`/pushes/${push.id}`);
       bar.value = 100;
       pstat.replaceChildren(h("span", { class: final.outcome === "succeeded" ? "ok" : "bad" }, `${final.outcome}: ${final.detail}`));
       if (job.status !== "succeeded") toast(`push ${final.outcome}`);
-    } catch (err) { pstat.replaceChildren(errorBox(err)); }
+    } catch (err) {
+      pstat.replaceChildren(errorBox(err));
+      if (err.problem?.checks?.length) gate.replaceChildren(safetyTable({ passed: false, checks: err.problem.checks }, "push-safety"));
+    }
     pushBtn.disabled = false;
     drawHistory();
   });

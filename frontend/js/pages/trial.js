@@ -19,7 +19,8 @@ export async function render(root, query) {
       trial.frequency_hz ? ` · ${fmt(trial.frequency_hz)} Hz` : "", " · ", h("a", { href: `#/review?trial=${id}`, id: "open-review" }, "open the review plots"), " · ",
       h("a", { href: `/api/trials/${id}/content`, download: trial.filename }, "download the file")),
     status, h("div", { class: "panel" }, ts),
-    h("div", { class: "grid2" }, h("div", { class: "panel" }, h("h2", {}, "Windows"), h("div", { class: "scroll" }, winBox)), h("div", { class: "panel" }, h("h2", {}, "Fits"), fitBox)),
+    h("div", { class: "panel" }, h("h2", {}, "Windows"), winBox),
+    h("div", { class: "panel" }, h("h2", {}, "Fits"), fitBox),
     h("div", { class: "panel" }, h("h2", {}, "Review"), reviewBox));
 
   let data = null;
@@ -146,22 +147,62 @@ export async function render(root, query) {
     });
   }
 
+  // Zoom the plot to one window (with half its length either side), or back to the whole trial.
+  function zoom(i) {
+    const dt = 1 / data.sample_rate_hz;
+    if (i === null) { Plotly.relayout(ts, { "xaxis.autorange": true }); root.dataset.zoom = ""; return; }
+    const w = current[i], len = (w[1] - w[0]) * dt;
+    Plotly.relayout(ts, { "xaxis.range": [Math.max(0, w[0] * dt - len / 2), w[1] * dt + len / 2] });
+    root.dataset.zoom = String(i);
+  }
+  // Move one window by `rows` (both edges), clamped to the recording; the plot's shape follows.
+  function nudge(i, rows) {
+    const n = data.t.length, w = current[i], len = w[1] - w[0];
+    const a = Math.min(Math.max(0, w[0] + rows), n - len);
+    current[i] = [a, a + len];
+    const [start, stop] = inputs[i];
+    start.value = String(a); stop.value = String(a + len);
+    const dt = 1 / data.sample_rate_hz;
+    Plotly.relayout(ts, { [`shapes[${i}].x0`]: a * dt, [`shapes[${i}].x1`]: (a + len) * dt });
+    pending.hidden = false;
+  }
+  let current = [], inputs = [];
+  const pending = h("p", { class: "warn", id: "windows-pending", hidden: true }, "Moved: press “Refit with these windows” to keep it.");
+
   function drawWindows() {
     const rows = data.windows.map((w, i) => ({ ...w, i }));
-    const inputs = [];
+    current = data.windows.map((w) => [w.start, w.stop]);
+    inputs = [];
+    pending.hidden = true;
+    const rowKeys = (i) => (ev) => {
+      if (ev.target.tagName === "INPUT") return;
+      const step = ev.shiftKey ? 100 : 10;
+      if (ev.key === "ArrowLeft") { ev.preventDefault(); nudge(i, -step); }
+      else if (ev.key === "ArrowRight") { ev.preventDefault(); nudge(i, step); }
+      else if (ev.key === "z" || ev.key === "Enter") { ev.preventDefault(); zoom(i); }
+    };
+    const dt = 1 / data.sample_rate_hz;
     winBox.replaceChildren(
-      h("p", { class: "muted" }, "Drag a shaded window on the plot (or its edges), or type its rows here; blue: detected, red: adjusted by hand. Adjusted windows are kept for everyone."),
-      kept(),
+      h("p", { class: "muted" }, "Drag a shaded window on the plot (or its edges), or type its rows here; blue: detected, red: adjusted by hand. Adjusted windows are kept for everyone. ",
+        "Zoom in to grab a narrow window; with a row focused, ← and → move it by 10 rows (Shift: 100) and Z zooms to it."),
+      kept(), pending,
       table([
         { label: "#", render: (w) => w.i + 1, num: true },
-        { label: "Start row", render: (w) => { const el = h("input", { type: "number", class: "num", id: `win-${w.i}-start`, value: w.start, min: 0, "aria-label": `window ${w.i + 1} start row` }); inputs.push([el, null]); return el; } },
-        { label: "Stop row", render: (w) => { const el = h("input", { type: "number", class: "num", id: `win-${w.i}-stop`, value: w.stop, min: 1, "aria-label": `window ${w.i + 1} stop row` }); inputs[inputs.length - 1][1] = el; return el; } },
-        { label: "Source", key: "source" }, { label: "Quality", key: "quality", num: true },
+        { label: "Start row", render: (w) => { const el = h("input", { type: "number", class: "num", id: `win-${w.i}-start`, value: w.start, min: 0, step: 1, "aria-label": `window ${w.i + 1} start row` }); inputs.push([el, null]); return el; } },
+        { label: "Stop row", render: (w) => { const el = h("input", { type: "number", class: "num", id: `win-${w.i}-stop`, value: w.stop, min: 1, step: 1, "aria-label": `window ${w.i + 1} stop row` }); inputs[inputs.length - 1][1] = el; return el; } },
+        { label: "Time (s)", num: true, render: (w) => `${fmt(w.start * dt, 4)}–${fmt(w.stop * dt, 4)}` },
+        { label: "Source", render: (w) => (w.source === "manual" ? "manual (set by hand)" : w.source) }, { label: "Quality", key: "quality", num: true },
         { label: "Why", render: (w) => h("span", { class: "muted" }, w.note || "") },
-      ], rows),
+        { label: "", render: (w) => h("span", { class: "nowrap" },
+          h("button", { type: "button", class: "secondary", id: `win-${w.i}-left`, "aria-label": `move window ${w.i + 1} earlier by 10 rows`, onclick: (e) => nudge(w.i, e.shiftKey ? -100 : -10) }, "◀"), " ",
+          h("button", { type: "button", class: "secondary", id: `win-${w.i}-right`, "aria-label": `move window ${w.i + 1} later by 10 rows`, onclick: (e) => nudge(w.i, e.shiftKey ? 100 : 10) }, "▶"), " ",
+          h("button", { type: "button", class: "secondary", id: `win-${w.i}-zoom`, onclick: () => zoom(w.i) }, "Zoom")) },
+      ], rows, { rowAttrs: (w) => ({ tabindex: "0", id: `win-row-${w.i}`, "aria-label": `window ${w.i + 1}, rows ${w.start} to ${w.stop}`, onkeydown: rowKeys(w.i) }) }),
       h("div", { class: "row" },
         h("button", { type: "button", id: "apply-windows", onclick: () => keep(inputs.map(([a, b]) => [Number(a.value), Number(b.value)]), "rows typed") }, "Refit with these windows"),
+        h("button", { type: "button", class: "secondary", id: "zoom-all", onclick: () => zoom(null) }, "Show the whole trial"),
         h("button", { type: "button", class: "secondary", id: "detected-windows", onclick: () => keep(null, "back to detected") }, "Back to detected windows")));
+    for (const [i, [a, b]] of inputs.entries()) for (const el of [a, b]) el.addEventListener("input", () => { current[i] = [Number(a.value), Number(b.value)]; pending.hidden = false; });
   }
 
   function kept() {

@@ -1,6 +1,7 @@
 // Trials: upload with a progress bar and precise errors, and the list.
 import { api, upload, waitForJob } from "../api.js";
-import { h, field, table, errorBox, toast, fmt } from "../ui.js";
+import { h, field, table, errorBox, toast, fmt, progressWords } from "../ui.js";
+import { provenance } from "../trials-common.js";
 
 export const title = "Trials";
 
@@ -26,11 +27,12 @@ export async function render(root, query, { go }) {
     list.replaceChildren(h("h2", {}, "Recordings"), trials.length ? h("div", { class: "scroll" }, table([
       { label: "Id", key: "id", num: true },
       { label: "File", render: (t) => h("a", { href: `#/trial?id=${t.id}` }, t.filename) },
-      { label: "Kind", render: (t) => t.kind || "?" },
+      { label: "Kind", render: (t) => t.kind || h("span", { class: "warn" }, "unknown") },
       { label: "Controller", render: (t) => ({ sil: "off", mm: "on" })[t.controller] || "?" },
       { label: "Speed (m/s)", num: true, render: (t) => fmt(t.speed_mps) },
       { label: "f (Hz)", num: true, render: (t) => fmt(t.frequency_hz) },
       { label: "Duration (s)", num: true, render: (t) => fmt(t.meta?.duration_s) },
+      { label: "Source", render: (t) => provenance(t) },
       { label: "Review", render: (t) => h("span", { class: `badge ${t.review_status === "accepted" ? "ok" : t.review_status === "rejected" ? "bad" : ""}` }, t.review_status) },
       { label: "", render: (t) => h("a", { href: `#/review?trial=${t.id}` }, "review plots") },
     ], trials, { caption: `${trials.length} trials` })) : h("p", { class: "muted" }, "No trials yet."));
@@ -48,13 +50,21 @@ export async function render(root, query, { go }) {
       fd.append("file", f, f.name);
       for (const [k, el] of [["kind", kind], ["controller", controller], ["speed_mps", speed], ["frequency_hz", freq]]) if (el.value) fd.append(k, el.value);
       try {
-        const t = await upload("/trials", fd, (frac) => { const p = Math.round(100 * (done + frac * f.size) / total); bar.value = p; pct.textContent = `${p} %`; });
+        // sending is 80 % of the work of a file and the server's reading the rest: the bar reaches 100 only when it answers
+        const t = await upload("/trials", fd, (frac) => {
+          const p = Math.round(100 * (done + 0.8 * frac * f.size) / total);
+          bar.value = p;
+          pct.textContent = frac < 1 ? `${p} %: sending ${f.name}` : `${p} %: the server is reading ${f.name}…`;
+        });
         ok += 1; lastId = t.id;
-        msg.append(h("p", { class: "ok" }, `${f.name}: stored as trial ${t.id} (${t.kind || "kind unknown"}, ${t.meta.rows} rows)`));
+        msg.append(t.kind ? h("p", { class: "ok" }, `${f.name}: stored as trial ${t.id} (${t.kind}, ${t.meta.rows} rows)`)
+          : h("p", { class: "ok" }, `${f.name}: stored as trial ${t.id} (${t.meta.rows} rows), `, h("span", { class: "warn" }, "but its kind, controller and speed could not be read from the name: "),
+            h("a", { href: `#/trial?id=${t.id}` }, "set them on the trial page"), " before using it in a diagnosis."));
       } catch (err) {
         msg.append(h("div", { class: "error", role: "alert" }, `${f.name}: ${err.message}`));
       }
       done += f.size;
+      bar.value = Math.round(100 * done / total); pct.textContent = `${bar.value} %`;
     }
     bar.value = 100; pct.textContent = "100 %";
     if (ok) toast(`${ok} of ${files.length} uploaded`);
@@ -105,7 +115,7 @@ function recordPanel(devices, refresh) {
         const secs = j.result?.seconds_recorded;
         bar.value = Math.round(100 * j.progress);
         if (!duration.value) bar.removeAttribute("value");  // no end known: an indeterminate bar
-        status.textContent = secs != null && j.status === "running" ? `recording: ${fmt(secs, 3)} s, ${j.result.rows} rows` : `${j.status}${j.message ? ": " + j.message : ""}`;
+        status.textContent = secs != null && j.status === "running" ? `recording: ${fmt(secs, 3)} s, ${j.result.rows} rows` : progressWords(j).text;
       }, { interval: 500 });
       bar.value = final.status === "succeeded" ? 100 : 0;
       if (final.status === "succeeded") {

@@ -32,7 +32,7 @@ def run(ctx: JobContext) -> dict[str, Any]:
         with SerialTransport(serial_url) as transport:
             result = push_table(transport, image, who=who, progress=lambda p: ctx.progress(0.05 + 0.9 * p.fraction, p.stage))
         outcome = {PushOutcome.ACTIVATED: "succeeded", PushOutcome.UNCONFIRMED: "unconfirmed"}.get(result.outcome, "failed")
-        detail = result.reason or f"activated, image crc {result.image_crc:#010x}"
+        detail = result.reason or f"activated table sha256 {ctx.params.get('table_hash', '')[:12]} (image crc {result.image_crc:#010x})"
     except JobCancelled:
         outcome, detail = "failed", "cancelled before the table was sent"
     except Exception as exc:  # a bad URL, a refused table or a dead port is an outcome to record
@@ -41,7 +41,12 @@ def run(ctx: JobContext) -> dict[str, Any]:
         row = db.get(Push, ctx.params["push_id"])
         row.outcome, row.detail, row.finished_at = outcome, detail[:4000], utcnow()
         db.commit()
-    report = {"push_id": ctx.params["push_id"], "outcome": outcome, "detail": detail, "result": plain(result)}
+    done = plain(result)
+    if isinstance(done, dict) and "table_hash" in done:
+        # the bridge's hash is of the firmware image; the table's one hash is the service's content_hash
+        done["image_sha256"] = done.pop("table_hash")
+    report = {"push_id": ctx.params["push_id"], "outcome": outcome, "detail": detail, "result": done,
+              "table_hash": ctx.params.get("table_hash"), "safety": ctx.params.get("safety")}
     if outcome == "failed":
         raise JobFailed(detail)
     return report

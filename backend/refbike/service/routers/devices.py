@@ -11,6 +11,7 @@ from refbike.service.device_reachability import is_legacy_csv, probe_device
 from refbike.service.errors import Invalid
 from refbike.service.gain_table_store import push_gate
 from refbike.service.deps import PusherUser, Reader, SessionDep
+from refbike.service.encoding import plain
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
 from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, DeviceReachabilityOut, PushIn, PushOut, IdPath
@@ -94,17 +95,19 @@ def create_push(device_id: IdPath, body: PushIn, user: PusherUser, db: SessionDe
     if not body.confirm_table_hash or not table.content_hash.startswith(body.confirm_table_hash):
         raise Problem(422, "Confirmation needed", f"give the table's hash {table.content_hash[:12]}... to confirm the push",
                       "confirm_table_hash")
-    _safety_gate(db, device_id, table, user.id)
+    safety = _safety_gate(db, device_id, table, user.id)
     push = Push(device_id=device_id, gain_table_id=body.gain_table_id, user_id=user.id, outcome="pending")
     db.add(push)
     db.flush()
-    job = submit_job(db, "push", {"push_id": push.id}, user.id)
+    # the gate's report travels with the push's job, so every push shows what was checked
+    job = submit_job(db, "push", {"push_id": push.id, "safety": safety, "table_hash": table.content_hash}, user.id)
     db.commit()
-    return push_out(push, job.id)
+    return push_out(push, job.id, table_hash=table.content_hash, safety=safety)
 
 
-def _safety_gate(db, device_id: int, table: StoredGainTable, user_id: int) -> None:
-    """Refuse (and log) a push whose table fails the safety gate or cannot be checked."""
+def _safety_gate(db, device_id: int, table: StoredGainTable, user_id: int) -> dict:
+    """Refuse (and log) a push whose table fails the safety gate or cannot be checked; the gate's
+    report (each check with its value and limit) when it passes."""
     if table.design_revision is None:
         failures = ["the safety gate needs the design the table was computed from; store it with its design"]
         report = None
@@ -115,31 +118,48 @@ def _safety_gate(db, device_id: int, table: StoredGainTable, user_id: int) -> No
         except (Invalid, MatchingInfeasible, ValueError) as exc:
             report, failures = None, [f"the design cannot be checked: {exc}"]
     if not failures:
-        return
+        return plain(report.to_dict())
     refused = Push(device_id=device_id, gain_table_id=table.id, user_id=user_id, outcome="not_sent",
                    detail="refused by the safety gate: " + "; ".join(failures))
     db.add(refused)
     db.commit()
     raise Problem(422, "Refused by the safety gate", "; ".join(failures), "gain_table_id", push_id=refused.id,
-                  checks=report.to_dict()["checks"] if report is not None else [])
+                  checks=plain(report.to_dict())["checks"] if report is not None else [])
 
 
-def _push_job_id(db, push_id: int) -> int | None:
+def _push_job(db, push_id: int) -> Job | None:
     for job in db.scalars(select(Job).where(Job.kind == "push").order_by(Job.id.desc())):
         if (job.params or {}).get("push_id") == push_id:
-            return job.id
+            return job
     return None
+
+
+def _push_jobs(db) -> dict[int, Job]:
+    """Each push's job (newest first wins), looked up once for a list."""
+    jobs: dict[int, Job] = {}
+    for job in db.scalars(select(Job).where(Job.kind == "push").order_by(Job.id.desc())):
+        jobs.setdefault((job.params or {}).get("push_id"), job)
+    return jobs
+
+
+def _push_out(db, p: Push, job: Job | None = None) -> dict:
+    table = db.get(StoredGainTable, p.gain_table_id)
+    params = (job.params or {}) if job is not None else {}
+    return push_out(p, job.id if job is not None else None, table_hash=table.content_hash if table else None,
+                    safety=params.get("safety"))
 
 
 @router.get("/devices/{device_id}/pushes", response_model=list[PushOut], summary="Pushes to one device, newest first")
 def list_device_pushes(device_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
     _device(db, device_id)
-    return [push_out(p) for p in db.scalars(select(Push).where(Push.device_id == device_id).order_by(Push.id.desc()))]
+    jobs = _push_jobs(db)
+    return [_push_out(db, p, jobs.get(p.id)) for p in db.scalars(select(Push).where(Push.device_id == device_id).order_by(Push.id.desc()))]
 
 
 @router.get("/pushes", response_model=list[PushOut], summary="Every push, newest first")
 def list_pushes(_: Reader, db: SessionDep) -> list[dict]:
-    return [push_out(p) for p in db.scalars(select(Push).order_by(Push.id.desc()))]
+    jobs = _push_jobs(db)
+    return [_push_out(db, p, jobs.get(p.id)) for p in db.scalars(select(Push).order_by(Push.id.desc()))]
 
 
 @router.get("/pushes/{push_id}", response_model=PushOut, summary="One push")
@@ -147,4 +167,4 @@ def get_push(push_id: IdPath, _: Reader, db: SessionDep) -> dict:
     push = db.get(Push, push_id)
     if push is None:
         raise NotFound(f"no push {push_id}", "push_id")
-    return push_out(push, _push_job_id(db, push_id))
+    return _push_out(db, push, _push_job(db, push_id))
