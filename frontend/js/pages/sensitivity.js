@@ -3,7 +3,7 @@
 // measurement precision that keeps the match within a chosen tolerance. Runs `match_sensitivity`.
 import { api, waitForJob } from "../api.js";
 import { jobErrorText } from "../words.js";
-import { h, field, table, errorBox, plot, plotDiv, fmt, markReady } from "../ui.js";
+import { h, field, table, errorBox, plot, plotDiv, fmt, markReady, progressWords, csv, download } from "../ui.js";
 import { PARAMS, shownUnit, toShown } from "../params.js";
 
 export const title = "Sensitivity";
@@ -76,8 +76,9 @@ export async function render(root, query, { go }) {
       current = job.id;
       cancelBtn.disabled = false;
       const done = await waitForJob(job.id, (j) => {
-        bar.value = Math.round(100 * (j.progress || 0));
-        stat.textContent = `job ${j.id} ${j.status}: ${j.message || ""}`;
+        const p = progressWords(j);
+        bar.value = p.percent;
+        stat.textContent = `study ${j.id}: ${p.text}`;
       }, { interval: 500 });
       current = null;
       cancelBtn.disabled = true;
@@ -131,7 +132,8 @@ async function drawReport(box, job, designs) {
   const numbers = METRICS.map(() => h("div", {}));
   const tops = METRICS.map((m) => h("p", { id: `sens-top-${m.key}` }));
   box.append(h("div", { class: "panel" }, h("h2", {}, "Parameters ranked by their effect on the match"),
-    h("div", { class: "row" }, field("Rank by", rankSel)),
+    h("div", { class: "row" }, field("Rank by", rankSel),
+      h("button", { type: "button", class: "secondary", id: "sens-download", onclick: () => download(`sensitivity-study-${job.id}.csv`, studyCsv(r), "text/csv") }, "Download plotted values (CSV)")),
     METRICS.map((m, i) => h("section", { "aria-labelledby": `sens-h-${m.key}` },
       h("h3", { id: `sens-h-${m.key}` }, `${m.label[0].toUpperCase()}${m.label.slice(1)} (${m.unit})`),
       r.sobol?.[m.key]?.error ? h("p", { class: "warn" }, `Sobol indices unavailable: ${r.sobol[m.key].error}`) : null,
@@ -221,4 +223,20 @@ function precisionPanel(r) {
     h("p", {}, `To keep the match within ${METRICS.map((m) => `${fmt(tol[m.key])} ${m.unit} (${m.label})`).join(" and ")}: the precision each parameter needs when it is the only error ("alone"), and when every parameter is off at once, each given tolerance / √d of the error (${p.combine}). Worst first.`),
     sentence.length ? h("p", { id: "sens-within" }, `${sentence.join("; ")}.`) : null,
     h("div", { style: "overflow-x:auto" }, table(cols, p.parameters, { caption: "Precision in the units shown; “any” means the error stays within tolerance however far the value is off" })));
+}
+
+// Every plotted number of a study: one row per parameter, each summary and Sobol index per metric.
+function studyCsv(r) {
+  const oat = Object.fromEntries((r.oat?.parameters || []).map((p) => [p.name, p]));
+  const header = ["parameter", "quantity"];
+  for (const m of METRICS) header.push(...SUMMARIES.map((s) => `${m.key}_${s.key}`), `${m.key}_S1`, `${m.key}_S1_conf`, `${m.key}_ST`, `${m.key}_ST_conf`);
+  const rows = r.setup.names.map((n) => {
+    const row = [n, label(n)];
+    for (const m of METRICS) {
+      const sob = sobolOf(r, m.key) || {};
+      row.push(...SUMMARIES.map((s) => oat[n]?.[m.key]?.[s.key]), sob[n]?.S1, sob[n]?.S1_conf, sob[n]?.ST, sob[n]?.ST_conf);
+    }
+    return row;
+  });
+  return csv(header, rows);
 }
