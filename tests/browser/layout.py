@@ -87,18 +87,18 @@ def overlaps(pg) -> list[str]:
     return pg.evaluate(_OVERLAPS_JS)
 
 
-def shots_at_widths(pg, name: str, ready=None) -> dict[int, list[str]]:
-    """Screenshot the page at each of WIDTHS (``test-artifacts/<name>-<width>.png``) and return the
-    overlaps found at each; ``ready(pg)`` waits for the page to settle after the resize."""
+def shots_at_widths(pg, name: str, ready) -> dict[int, list[str]]:
+    """Load the page afresh at each of WIDTHS, screenshot it (``test-artifacts/<name>-<width>.png``)
+    and return the overlaps found at each width; ``ready(pg)`` waits until the page is drawn."""
     ARTIFACTS.mkdir(exist_ok=True)
     found = {}
     for width in WIDTHS:
         pg.set_viewport_size({"width": width, "height": 900})
-        # plotly resizes its figures on the window's resize event: wait until every plot fits again
-        pg.wait_for_function("""() => [...document.querySelectorAll('.js-plotly-plot')].every((d) => !d._fullLayout
-            || Math.abs(d._fullLayout.width - d.getBoundingClientRect().width) < 2)""")
-        if ready:
-            ready(pg)
+        pg.reload()
+        ready(pg)
+        # every plot drawn at its container's width
+        pg.wait_for_function("""() => [...document.querySelectorAll('.js-plotly-plot')].every((d) => d._fullLayout
+            && Math.abs(d._fullLayout.width - d.getBoundingClientRect().width) < 2)""")
         pg.screenshot(path=str(ARTIFACTS / f"{name}-{width}.png"), full_page=True)
         found[width] = overlaps(pg)
     return found
