@@ -87,7 +87,8 @@ const EFFECTS = {
   lean_rate_gyro_scale: "lean-rate gyro scale off", speed_sensor_calibration: "speed sensor reading off",
   control_delay: "a delay in the control loop", tire_lateral_slip: "lateral tyre slip", nominal: "the nominal model",
 };
-const SCOPES = { sil: "with matching off", mm: "with matching on", all: "" };
+// what a motor torque factor scales: every command, or all but the steer-into-lean part
+const SCOPES = { sil: "with matching off", mm: "with matching on", all: "", except_sil: "(all but the steer-into-lean torque)" };
 
 // An effect label of the diagnosis ("parameter_error(IHzz) + control_delay") in words.
 export function effectWords(label) {
@@ -96,7 +97,7 @@ export function effectWords(label) {
     const p = /^parameter_error\((\w+)\)$/.exec(part);
     if (p) return `an error in the ${paramWords(p[1]) || p[1]} (${p[1]})`;
     const m = /^(\w+)\[(\w+)\]$/.exec(part);
-    if (m) return `${EFFECTS[m[1]] || m[1].replace(/_/g, " ")} ${SCOPES[m[2]] ?? m[2]}`.trim();
+    if (m) return `${EFFECTS[m[1]] || m[1].replace(/_/g, " ")} ${SCOPES[m[2]] ?? m[2].replace(/_/g, " ")}`.trim();
     return EFFECTS[part] || part.replace(/_/g, " ");
   }).join(" and ");
 }

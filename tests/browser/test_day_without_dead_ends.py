@@ -120,7 +120,7 @@ def test_designer_groups_parameters_names_modes_and_clears_stale_results(page, s
 
 
 def test_bicycle_eigenvalues_by_mode_with_critical_speeds_and_download(page, server):
-    """Item 8 (bicycle page) and 11 (eigenvalues with mode names as columns)."""
+    """Items 8 (bicycle page), 11 (eigenvalues with mode names as columns) and 3 (checks in the editor)."""
     login(page, server)
     bike = server.ids["benchmark"]
     page.goto(f"/#/bicycle?id={bike}")
@@ -143,6 +143,21 @@ def test_bicycle_eigenvalues_by_mode_with_critical_speeds_and_download(page, ser
     i = e["speeds"].index(5.0)
     assert [float(x) for x in rows[1 + i][1:3]] == pytest.approx(e["modes"]["weave"][i])
     assert float(rows[1 + i][4]) == pytest.approx(e["modes"]["castor"][i][0])
+
+    # item 3: the editor checks while typing; an impossible value is marked at its field and not saved
+    head = _get(page, f"/api/bicycles/{bike}")["head_version"]
+    page.locator("#param-mB").fill("-3")
+    page.locator("#check-mB .bad", has_text="impossible").wait_for()
+    assert "invalid" in page.locator("#param-mB").get_attribute("class")
+    page.locator("#param-IRyy").fill("0.5")  # more than 2 IRxx: possible, suspicious
+    page.locator("#check-IRyy .warn", has_text="triangle").wait_for()
+    page.locator("#check-IRxx .warn", has_text="triangle").wait_for()
+    page.get_by_role("button", name="Save as new revision").click()
+    page.get_by_role("alert").filter(has_text="physically impossible").wait_for()
+    assert _get(page, f"/api/bicycles/{bike}")["head_version"] == head
+    page.locator("#param-mB").fill("85")
+    page.wait_for_function("() => !document.querySelector('#check-mB .bad')")
+    assert page.locator("#check-IRyy .warn").count() >= 1
 
 
 @pytest.mark.skipif(not (THESIS_DATA / "impulse").exists(), reason=f"{THESIS_DATA} is not present")

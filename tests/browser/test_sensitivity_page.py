@@ -75,6 +75,16 @@ def test_small_study_plots_the_job_numbers(page, server):
     # nothing wider than the 1280 px viewport
     assert page.evaluate("() => document.documentElement.scrollWidth") <= 1280
     shot(page, "sensitivity-study")
+    # every plotted number in one file (item 11 of issue 16)
+    with page.expect_download() as info:
+        page.locator("#sens-download").click()
+    rows = [line.split(",") for line in open(info.value.path(), encoding="utf-8").read().splitlines()]
+    assert rows[0][:2] == ["parameter", "quantity"] and len(rows) == 1 + len(r["setup"]["names"])
+    col = rows[0].index("eigenvalue_error_max_error")
+    got = {row[0]: row[col] for row in rows[1:]}
+    for n in r["setup"]["names"]:
+        want = oat[n]["eigenvalue_error"]["max_error"]
+        assert (got[n] == "" and want is None) or float(got[n]) == pytest.approx(want), n
     # re-ranking by the Sobol total index redraws with that order
     page.get_by_label("Rank by").select_option("ST")
     want = [p["name"] for p in r["sobol"]["eigenvalue_error"]["parameters"]]
@@ -85,6 +95,8 @@ def test_cancel_a_study(page, server):
     login(page, server)
     _start(page, server, "2048")
     page.wait_for_function("() => !document.getElementById('sens-cancel').disabled")
+    # progress in words with the time so far (item 7 of issue 16)
+    page.wait_for_function("() => /study \\d+: .*(waiting for a free worker|so far)/.test(document.getElementById('sens-status').textContent)")
     page.get_by_role("button", name="Cancel").click()
     page.wait_for_function("() => /cancelled/.test(document.getElementById('sens-status').textContent)", timeout=120_000)
     assert not page.locator("#sens-run").is_disabled()

@@ -111,6 +111,22 @@ def test_parameter_and_validation_problems_name_the_field(env: Env) -> None:
     assert r.status_code == 404 and r.json()["field"] == "bicycle_id"
 
 
+def test_a_parameter_set_is_checked_while_edited(env: Env) -> None:
+    c, h = env.client, env.h("viewer")
+    doc = json.loads(json.dumps(BENCHMARK_DOC))
+    ok = c.post("/api/bicycles/check", json={"document": doc}, headers=h).json()
+    assert ok["feasible"] is True and ok["warnings"] == [] and "mass_positive.rear_frame" in ok["checked"]
+    doc["parameters"]["mB"] = -3.0  # within the bounds a parse checks, impossible all the same
+    doc["parameters"]["IRyy"] = 0.5  # more than 2 IRxx: a suspicious wheel
+    bad = c.post("/api/bicycles/check", json={"document": doc}, headers=h).json()
+    by = {w["constraint"]: w for w in bad["warnings"]}
+    assert by["mass_positive.rear_frame"]["impossible"] is True and by["mass_positive.rear_frame"]["parameters"] == ["mB"]
+    assert by["triangle.rear_wheel"]["impossible"] is False and set(by["triangle.rear_wheel"]["parameters"]) == {"IRyy", "IRxx"}
+    doc["parameters"]["lam"] = 18.0  # refused outright, naming the field
+    r = c.post("/api/bicycles/check", json={"document": doc}, headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "lam"
+
+
 def test_trial_bytes_kept_verbatim(env: Env) -> None:
     c, h = env.client, env.h("reviewer")
     real = SHARED / "impulse" / "eigen_mm_sil6.5n2_10.8kph.log"

@@ -62,6 +62,7 @@ ROUTES: list[tuple[str, str, set[str], Req | None]] = [
     ("PATCH", "/api/users/{user_id}", ADMIN, lambda e, w, r: {"path": {"user_id": e.user_ids["viewer"]}, "json": {"active": True}}),
     ("GET", "/api/bicycles", ALL, None),
     ("POST", "/api/bicycles", DESIGN, lambda e, w, r: {"json": {"document": BENCHMARK_DOC}}),
+    ("POST", "/api/bicycles/check", ALL, lambda e, w, r: {"json": {"document": BENCHMARK_DOC}}),
     ("GET", "/api/bicycles/{bicycle_id}", ALL, None),
     ("PUT", "/api/bicycles/{bicycle_id}", DESIGN, lambda e, w, r: {"json": {"base_version": _head(e, f"/api/bicycles/{w['bike']}"), "document": BENCHMARK_DOC}}),
     ("GET", "/api/bicycles/{bicycle_id}/revisions", ALL, None),

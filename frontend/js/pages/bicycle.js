@@ -1,6 +1,6 @@
 // One bicycle: the parameter table editor (units, uncertainty, lam in degrees), history with diffs, export.
 import { api, ApiError } from "../api.js";
-import { h, field, table, errorBox, toast, plot, plotDiv, fmt, download, confirmDialog, csv } from "../ui.js";
+import { h, field, table, errorBox, toast, plot, plotDiv, fmt, download, confirmDialog, csv, debounce } from "../ui.js";
 import { MODE_COLORS, MODE_WORDS, criticalMarks, rangeOf } from "../eigen.js";
 import { PARAMS, shownUnit, toShown, fromShown, showNumber, showUncertainty, parseUncertainty } from "../params.js";
 
@@ -29,11 +29,13 @@ export async function render(root, query) {
       const u = h("input", { class: "num", id: `unc-${p.name}`, name: `unc-${p.name}`, value: showUncertainty(p.name, unc[p.name]),
         "aria-label": `uncertainty of ${p.name} (${shownUnit(p.name)}, "minus, plus" or %)` });
       v.dataset.initial = v.value; u.dataset.initial = u.value;
-      for (const el of [v, u]) el.addEventListener("input", () => el.classList.toggle("changed", el.value !== el.dataset.initial));
-      inputs[p.name] = { v, u };
+      for (const el of [v, u]) el.addEventListener("input", () => { el.classList.toggle("changed", el.value !== el.dataset.initial); recheck(); });
+      const note = h("div", { class: "field-check", id: `check-${p.name}`, "aria-live": "polite" });
+      v.setAttribute("aria-describedby", `unit-${p.name} check-${p.name}`);
+      inputs[p.name] = { v, u, note };
       rows.push(h("tr", {},
         h("th", { scope: "row" }, h("label", { for: v.id }, p.name)), h("td", { class: "muted" }, p.label),
-        h("td", { class: "num" }, v), h("td", { id: `unit-${p.name}` }, shownUnit(p.name)), h("td", {}, u)));
+        h("td", { class: "num" }, v, note), h("td", { id: `unit-${p.name}` }, shownUnit(p.name)), h("td", {}, u)));
     }
     const nameIn = h("input", { id: "bike-name", value: doc.name || bike.name, size: 50 });
     const message = h("input", { id: "save-message", placeholder: "what changed and why", size: 50 });
@@ -49,9 +51,44 @@ export async function render(root, query) {
         h("button", { type: "button", class: "secondary", id: "export-json", onclick: () => download(`${bike.name}.json`, JSON.stringify(doc, null, 1), "application/json") }, "Export JSON"),
         h("a", { class: "button secondary", id: "export-txt", href: `/api/bicycles/${id}/revisions/${bike.head_version}/benchmark.txt`, download: `${bike.name}Benchmark.txt` }, "Export Benchmark.txt")),
       msg);
+    // the server checks the set as it is typed: refused values and broken physical constraints beside their fields
+    let checkSeq = 0;
+    const recheck = debounce(async () => {
+      const seq = ++checkSeq;
+      let next;
+      try { next = collect(doc, inputs, nameIn.value); } catch (err) { showChecks([], err); return; }
+      try {
+        const out = await api("/bicycles/check", { method: "POST", body: { document: next } });
+        if (seq === checkSeq) showChecks(out.warnings, null);
+      } catch (err) { if (seq === checkSeq) showChecks([], err); }
+    }, 300);
+    function showChecks(warnings, err) {
+      for (const { v, note } of Object.values(inputs)) { note.replaceChildren(); v.classList.remove("invalid", "warned"); }
+      const at = (name) => inputs[name] || inputs[String(err?.problem?.field || "").replace(/^(document\.)?(parameters|uncertainty)\./, "")];
+      if (err) {
+        const target = err.input ? Object.values(inputs).find((i) => i.v === err.input || i.u === err.input) : at(null);
+        if (target) { target.note.append(h("span", { class: "bad" }, err.message)); target.v.classList.add("invalid"); }
+      }
+      for (const w of warnings) {
+        for (const name of w.parameters) {
+          const i = inputs[name];
+          if (!i) continue;
+          i.v.classList.add(w.impossible ? "invalid" : "warned");
+          i.note.append(h("span", { class: w.impossible ? "bad" : "warn", dataset: { constraint: w.constraint } }, `${w.impossible ? "impossible" : "check"}: ${w.message}`));
+        }
+      }
+      editor.dataset.impossible = String(warnings.filter((w) => w.impossible).length);
+    }
+    editor.dataset.impossible = "0";
     editor.onsubmit = async (e) => {
       e.preventDefault();
       msg.replaceChildren();
+      if (editor.dataset.impossible !== "0") {
+        const first = Object.values(inputs).find((i) => i.v.classList.contains("invalid"));
+        msg.append(errorBox("Some values are physically impossible (marked beside their fields): correct them before saving."));
+        first?.v.focus();
+        return;
+      }
       for (const { v, u } of Object.values(inputs)) { v.classList.remove("invalid"); u.classList.remove("invalid"); }
       let next;
       try { next = collect(doc, inputs, nameIn.value); } catch (err) { msg.append(errorBox(err)); err.input?.classList.add("invalid"); err.input?.focus(); return; }

@@ -102,7 +102,9 @@ export async function render(root, query, { go }) {
     : criticalMarks([["off", "matching off"], ["on", "matching on"]].map(([k, label]) => ({ label, weave_speed: E[k].weave_speed, capsize_speed: E[k].capsize_speed })),
       { xmin: E.speeds[0], xmax: E.speeds.at(-1) });
   root.dataset.critical = JSON.stringify(crit.marks);
-  await plot(eig, traces, { grid: { rows: 2, columns: 1 }, height: 640, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" }, shapes: crit.shapes, annotations: crit.annotations,
+  // a little room either side, so the first speed's tick label clears the lower axis's labels
+  const xr = [E.speeds[0] - 0.04 * (E.speeds.at(-1) - E.speeds[0]), E.speeds.at(-1) + 0.04 * (E.speeds.at(-1) - E.speeds[0])];
+  await plot(eig, traces, { grid: { rows: 2, columns: 1 }, height: 640, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2", range: xr }, shapes: crit.shapes, annotations: crit.annotations,
     yaxis: { title: { text: "real part σ (1/s)" }, domain: [0.55, 1], range: rangeOf(traces, "y") }, yaxis2: { title: { text: "imaginary part ω (rad/s)" }, domain: [0, 0.45], range: rangeOf(traces, "y2") },
     margin: { l: 60, r: 20, t: 20, b: 40 } });
   root.dataset.theory = which;

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import PlainTextResponse, Response
 from sqlalchemy import select
 
+from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parameter_set_from_dict
 from refbike.service.eigen_docs import eigen_doc
 from refbike.service.parameter_docs import parse_document
@@ -13,7 +16,8 @@ from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.eigen_cache import eigen_response
 from refbike.service.problems import Problem
-from refbike.service.schemas import BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, Restore, RevisionSave, IdPath, MAX_ID
+from refbike.service.schemas import (BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, IdPath, MAX_ID, ParameterSetDoc, Restore,
+                                    RevisionSave, Strict)
 from refbike.service.serializers import bicycle_out, bicycle_revision_out, conflicts_as_problems
 from refbike.store import repositories as repo
 from refbike.store.models import Bicycle, BicycleRevision
@@ -26,6 +30,27 @@ _CONFLICT = {409: {"description": "Based on an outdated version; `current` holds
 @router.get("", response_model=list[BicycleOut], summary="List bicycles")
 def list_bicycles(_: Reader, db: SessionDep) -> list[dict]:
     return [bicycle_out(b) for b in db.scalars(select(Bicycle).order_by(Bicycle.id))]
+
+
+class CheckIn(Strict):
+    document: ParameterSetDoc
+
+
+@router.post("/check", summary="Check a parameter set while it is edited: refused values (422 naming the field) "
+             "and the physical constraints it breaks, each with the parameters it involves")
+def check_bicycle(body: CheckIn, _: Reader) -> dict:
+    params, _doc = parse_document(body.document.model_dump())
+    report = check_feasibility(params)
+    names = set(params.values)
+    return {"feasible": report.feasible, "checked": report.checked, "skipped": report.skipped,
+            "warnings": [{"constraint": v.constraint, "margin": v.margin, "message": v.message,
+                          "impossible": v.constraint.split(".")[0] in IMPOSSIBLE,
+                          "parameters": [n for n in re.findall(r"\b[A-Za-z]+\b", v.message) if n in names]}
+                         for v in report.violations]}
+
+
+#: constraints no real bicycle can break (the others flag a suspicious measurement)
+IMPOSSIBLE = {"mass_positive", "inertia_positive"}
 
 
 @router.post("", response_model=BicycleOut, status_code=201, summary="Add a bicycle (its first revision)")
