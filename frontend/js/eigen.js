@@ -16,8 +16,6 @@ export function modeTraces(speeds, e, { system, systemLabel, dash = "solid", wid
       const mode = labels[k] || "other";
       const group = `${system}-${mode}`;
       const y = e[part].map((r) => r[k]);
-      // a real mode has no imaginary part to draw
-      if (part === "imag" && y.every((v) => v === null || Math.abs(v) < 1e-9)) continue;
       const first = !shown.has(group);
       shown.add(group);
       traces.push({ x: speeds, y, yaxis: axis, mode: "lines", name: `${MODE_WORDS[mode]} · ${systemLabel}`, legendgroup: group,

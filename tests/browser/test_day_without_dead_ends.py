@@ -265,8 +265,9 @@ FIRST_DAY = ["eigen_normal_sil6.5n2_5.4kph.log", "eigen_normal_sil6.5n2_18kph.lo
 @pytest.mark.slow
 @pytest.mark.skipif(not (THESIS_DATA / "impulse").exists(), reason=f"{THESIS_DATA} is not present")
 def test_first_user_from_upload_to_a_printable_diagnosis(page, server):
-    """Items 1 (picker), 2 (provenance shown), 7, 9, 10, 11: upload with one mis-tagged file, run the
-    default diagnosis and read its report, with no error, raw JSON or dead end on the way."""
+    """Items 1, 2 (provenance shown), 7, 9, 10, 11: upload with one mis-tagged file, see why the picker
+    leaves it out, correct it on its page, run the default diagnosis and read and print its report, with
+    no error, raw JSON or dead end on the way."""
     login(page, server)
     page.goto("/#/trials")
     wait_ready(page, "trials")
@@ -294,6 +295,26 @@ def test_first_user_from_upload_to_a_printable_diagnosis(page, server):
     assert page.locator(f"#diag-why-{bad} a").get_attribute("href") == f"#/trial?id={bad}"
     for f in FIRST_DAY:
         assert page.locator(f"#diag-trial-{trials[f]['id']}").is_checked()
+    # 1: the way out: say on the trial page what the trial is (the old values stay in its history)
+    page.locator(f"#diag-why-{bad} a").click()
+    wait_ready(page, "trial")
+    page.locator("#meta-unknown").wait_for()
+    page.locator("#meta-kind").select_option("impulse")
+    page.locator("#meta-controller").select_option("mm")
+    page.locator("#meta-speed").fill("2")
+    page.locator("#meta-notes").fill("renamed on the laptop: eigen_mm 7.2 kph")
+    page.locator("#meta-save").click()
+    page.wait_for_function("() => document.getElementById('page')?.dataset.ready === 'trial' && !document.getElementById('meta-unknown')")
+    fixed = _get(page, f"/api/trials/{bad}")
+    assert (fixed["kind"], fixed["controller"], fixed["speed_mps"]) == ("impulse", "mm", 2.0)
+    (event,) = _get(page, f"/api/trials/{bad}/history")
+    assert event["detail"]["old"]["kind"] is None and event["detail"]["new"]["kind"] == "impulse"
+    page.locator("#meta-history summary").click()
+    assert "unknown" not in page.locator("#meta-history").inner_text() and "impulse" in page.locator("#meta-history").inner_text()
+    page.locator("#trial-series .main-svg").first.wait_for()  # analysed now
+    page.goto("/#/diagnosis")
+    wait_ready(page, "diagnosis")
+    assert page.locator(f"#diag-trial-{bad}").is_checked() and page.locator(f"#diag-why-{bad}").count() == 0
     page.locator("#diag-design").select_option(str(server.ids["design"]))
     page.get_by_role("button", name="Diagnose").click()
     # 7: the stage in words with the time so far and an estimate of the time left
@@ -303,7 +324,7 @@ def test_first_user_from_upload_to_a_printable_diagnosis(page, server):
     page.wait_for_function("() => document.getElementById('diag-cmp-sigma')?.data?.length > 0", timeout=300_000)
     run_id = int(page.evaluate("() => new URLSearchParams(location.hash.split('?')[1]).get('run')"))
     run = page.request.get(f"/api/diagnosis-runs/{run_id}").json()
-    assert bad not in run["trial_ids"] and {trials[f]["id"] for f in FIRST_DAY} <= set(run["trial_ids"])
+    assert {bad, *(trials[f]["id"] for f in FIRST_DAY)} <= set(run["trial_ids"])
     report = run["job"]["result"]
     text = page.locator("#diag-report").inner_text()
     # 10: words, not identifiers; no raw JSON

@@ -276,6 +276,31 @@ class TrialOut(BaseModel):
     review_status: str
     created_at: datetime
     created_by: int | None
+    notes: str = ""
+    archived: bool = False
+    archived_at: datetime | None = None
+
+
+class TrialPatch(Strict):
+    """Corrected metadata of a trial: only the fields given change; null clears kind, controller, speed or frequency."""
+
+    kind: Literal["impulse", "sine"] | None = None
+    controller: Literal["sil", "mm"] | None = None
+    speed_mps: float | None = Field(default=None, gt=0, le=50, description="m/s")
+    frequency_hz: float | None = Field(default=None, gt=0, le=100, description="Hz, sine trials")
+    notes: str | None = Field(default=None, max_length=20000)
+
+
+class ArchiveIn(Strict):
+    reason: str = Field(default="", max_length=2000)
+
+
+class TrialEventOut(BaseModel):
+    id: int
+    at: datetime
+    user_id: int | None
+    action: str
+    detail: dict[str, Any]
 
 
 class ReviewIn(Strict):

@@ -76,7 +76,8 @@ def push_out(p: Push, job_id: int | None = None, table_hash: str | None = None,
 def trial_out(t: StoredTrial) -> dict[str, Any]:
     return {"id": t.id, "filename": t.filename, "sha256": t.sha256, "size": t.size, "kind": t.kind,
             "controller": t.controller, "speed_mps": t.speed_mps, "frequency_hz": t.frequency_hz, "meta": t.meta,
-            "review_status": t.review_status, "created_at": t.created_at, "created_by": t.created_by}
+            "review_status": t.review_status, "created_at": t.created_at, "created_by": t.created_by,
+            "notes": t.notes or "", "archived": t.archived_at is not None, "archived_at": t.archived_at}
 
 
 def review_out(r: TrialReview) -> dict[str, Any]:

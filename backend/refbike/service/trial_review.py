@@ -65,7 +65,7 @@ def fitted_curves(rec: Recording, kind: str, entries: Sequence[dict[str, Any]], 
 
 
 def _refused(trial: StoredTrial, exc: Exception) -> Invalid:
-    return Invalid(f"{trial.filename}: {exc}", "trial_id", "Trial not analysable")
+    return Invalid(f"{trial.filename}: {exc}", "trial_id", "StoredTrial not analysable")
 
 
 def trial_series(db: Session, trial_id: int, windows: str | None, method: str) -> dict[str, Any]:
@@ -93,7 +93,8 @@ def trial_series(db: Session, trial_id: int, windows: str | None, method: str) -
 
 def review_markers(db: Session, trial_ids: Sequence[int] | None, method: str) -> dict[str, Any]:
     """Identified weave eigenvalues and Bode gains of trials (every trial when ``trial_ids`` is None)."""
-    rows = [get_trial(db, i) for i in trial_ids] if trial_ids else list(db.scalars(select(StoredTrial).order_by(StoredTrial.id)))
+    rows = ([get_trial(db, i) for i in trial_ids] if trial_ids
+            else list(db.scalars(select(StoredTrial).where(StoredTrial.archived_at.is_(None)).order_by(StoredTrial.id))))
     weave, bode, skipped = [], [], []
     for trial in rows:
         if trial.kind not in ("impulse", "sine"):

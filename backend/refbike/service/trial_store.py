@@ -14,12 +14,16 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from refbike.service.errors import Conflict, Invalid, NotFound
-from refbike.store.models import StoredTrial
+from refbike.store.models import AuditEvent, StoredTrial, utcnow
 from refbike.trials.errors import RecordingError
 from refbike.trials.reader import read_recording, scan_recording
 from refbike.trials.recording import Recording, TrialMetadata
 
-__all__ = ["get_trial", "parse_trial", "store_trial", "read_trial", "existing_trial_id"]
+__all__ = ["get_trial", "parse_trial", "store_trial", "read_trial", "existing_trial_id", "edit_trial", "archive_trial",
+           "trial_history", "EDITABLE"]
+
+#: what a person may correct after an upload (the bytes never change)
+EDITABLE = ("kind", "controller", "speed_mps", "frequency_hz", "notes")
 
 
 def get_trial(db: Session, trial_id: int) -> StoredTrial:
@@ -93,3 +97,61 @@ def read_trial(trial: StoredTrial) -> Recording:
     meta = TrialMetadata(kind=trial.kind, controller=trial.controller, speed_mps=trial.speed_mps,
                          frequency_hz=trial.frequency_hz, source="form")
     return read_recording(trial.content, metadata=meta, name=trial.filename)
+
+
+def edit_trial(db: Session, trial_id: int, changes: dict[str, Any], user_id: int | None) -> StoredTrial:
+    """Correct a trial's metadata (committed); the replaced values go to the audit log.
+
+    Parameters
+    ----------
+    changes : dict
+        Some of :data:`EDITABLE`; ``None`` clears a value (``notes`` excepted).
+
+    Raises
+    ------
+    Invalid
+        When the result is not a valid description of a trial (e.g. a sine trial without its
+        frequency), naming the field.
+    """
+    row = get_trial(db, trial_id)
+    unknown = set(changes) - set(EDITABLE)
+    if unknown:
+        raise Invalid(f"{sorted(unknown)[0]} cannot be edited (only {', '.join(EDITABLE)})", sorted(unknown)[0])
+    new = {k: changes.get(k, getattr(row, k)) for k in EDITABLE}
+    try:
+        meta = TrialMetadata(kind=new["kind"], controller=new["controller"], speed_mps=new["speed_mps"],
+                             frequency_hz=new["frequency_hz"], source="edited")
+    except ValueError as exc:
+        raise Invalid(str(exc), str(exc).split(":", 1)[0], "Invalid trial metadata") from None
+    if meta.kind == "sine" and meta.frequency_hz is None:
+        raise Invalid("a sine trial needs its frequency (Hz)", "frequency_hz", "Invalid trial metadata")
+    old = {k: getattr(row, k) for k in EDITABLE if k in changes and getattr(row, k) != new[k]}
+    if not old:
+        return row
+    for k in old:
+        setattr(row, k, new[k])
+    # the stored description follows the edit, so every later read (analysis, diagnosis) uses it
+    row.meta = {**(row.meta or {}), "metadata": meta.as_dict()}
+    db.add(AuditEvent(user_id=user_id, action="trial_changed", entity="trial", entity_id=trial_id,
+                      detail={"old": old, "new": {k: new[k] for k in old}}))
+    db.commit()
+    return row
+
+
+def archive_trial(db: Session, trial_id: int, archived: bool, user_id: int | None, reason: str = "") -> StoredTrial:
+    """Archive (hide from pickers and review plots) or restore a trial; nothing is deleted."""
+    row = get_trial(db, trial_id)
+    if (row.archived_at is not None) == archived:
+        raise Conflict(f"trial {trial_id} is {'already' if archived else 'not'} archived", "trial_id")
+    row.archived_at = utcnow() if archived else None
+    db.add(AuditEvent(user_id=user_id, action="trial_archived" if archived else "trial_restored", entity="trial",
+                      entity_id=trial_id, detail={"reason": reason}))
+    db.commit()
+    return row
+
+
+def trial_history(db: Session, trial_id: int) -> list[AuditEvent]:
+    """The audit events of a trial, oldest first (edits with their old values, archiving)."""
+    get_trial(db, trial_id)
+    return list(db.scalars(select(AuditEvent).where(AuditEvent.entity == "trial", AuditEvent.entity_id == trial_id)
+                           .order_by(AuditEvent.id)))

@@ -251,6 +251,9 @@ class StoredTrial(Base):
     review_status: Mapped[str] = mapped_column(String(16), default="pending")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
+    notes: Mapped[str] = mapped_column(Text, default="", server_default="")
+    #: set when archived: hidden from pickers and the review plots, never deleted, restorable
+    archived_at: Mapped[datetime | None]
 
 
 class TrialReview(Base):

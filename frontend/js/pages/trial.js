@@ -1,6 +1,7 @@
 // One trial: time series, detected windows (drag them on the plot or type rows), fits and fitted curves.
 import { api } from "../api.js";
-import { h, field, table, errorBox, toast, plot, plotDiv, fmt, COLORS, csv, download } from "../ui.js";
+import { h, field, table, errorBox, toast, plot, plotDiv, fmt, COLORS, csv, download, confirmDialog } from "../ui.js";
+import { provenance } from "../trials-common.js";
 
 export const title = "Trial";
 
@@ -14,11 +15,12 @@ export async function render(root, query) {
   const winBox = h("div", { id: "trial-windows" });
   const fitBox = h("div", { id: "trial-fits" });
   const reviewBox = h("div", {});
-  root.append(h("h1", {}, `Trial ${id}: ${trial.filename}`),
-    h("p", {}, `${trial.kind || "?"} · controller ${({ sil: "off", mm: "on" })[trial.controller] || "?"} · ${fmt(trial.speed_mps)} m/s`,
-      trial.frequency_hz ? ` · ${fmt(trial.frequency_hz)} Hz` : "", " · ", h("a", { href: `#/review?trial=${id}`, id: "open-review" }, "open the review plots"), " · ",
+  const metaBox = h("div", { class: "panel", id: "trial-meta" });
+  root.append(h("h1", {}, `Trial ${id}: ${trial.filename} `, trial.archived ? h("span", { class: "badge warn" }, "archived") : null),
+    h("p", {}, `${trial.kind || "kind unknown"} · matching ${({ sil: "off", mm: "on" })[trial.controller] || "?"} · ${fmt(trial.speed_mps)} m/s`,
+      trial.frequency_hz ? ` · ${fmt(trial.frequency_hz)} Hz` : "", " · ", provenance(trial), " · ", h("a", { href: `#/review?trial=${id}`, id: "open-review" }, "open the review plots"), " · ",
       h("a", { href: `/api/trials/${id}/content`, download: trial.filename }, "download the file")),
-    status, h("div", { class: "panel" }, ts),
+    metaBox, status, h("div", { class: "panel" }, ts),
     h("div", { class: "panel" }, h("h2", {}, "Windows"), winBox),
     h("div", { class: "panel" }, h("h2", {}, "Fits"), fitBox),
     h("div", { class: "panel" }, h("h2", {}, "Review"), reviewBox));
@@ -246,7 +248,62 @@ export async function render(root, query) {
         h("button", { type: "button", class: "secondary", onclick: () => send("needs_work") }, "Needs work"), h("button", { type: "button", class: "danger", onclick: () => send("rejected") }, "Reject")));
   }
 
+  await drawMeta(metaBox, trial);
   hookDrag();
+  if (!trial.kind) { status.replaceChildren(h("p", { class: "warn" }, "Set the trial's kind, matching and speed above to analyse it.")); root.dataset.ready = "trial"; return; }
   await load();
   await drawReviews();
+}
+
+// What the trial is (kind, matching, speed, frequency, notes): correctable, the old values kept in the
+// history; archive hides it from pickers (never deletes it), restore brings it back.
+async function drawMeta(box, trial) {
+  const id = trial.id;
+  const kind = h("select", { id: "meta-kind" }, h("option", { value: "" }, "unknown"), h("option", { value: "impulse" }, "impulse"), h("option", { value: "sine" }, "sine"));
+  const ctl = h("select", { id: "meta-controller" }, h("option", { value: "" }, "unknown"), h("option", { value: "sil" }, "off (SIL only)"), h("option", { value: "mm" }, "on (model matching)"));
+  const speed = h("input", { type: "number", id: "meta-speed", step: "any", min: "0", class: "num", value: trial.speed_mps ?? "" });
+  const freq = h("input", { type: "number", id: "meta-frequency", step: "any", min: "0", class: "num", value: trial.frequency_hz ?? "", placeholder: "sine trials" });
+  const notes = h("input", { id: "meta-notes", size: 40, value: trial.notes || "" });
+  kind.value = trial.kind || ""; ctl.value = trial.controller || "";
+  const msg = h("div", { id: "meta-message", "aria-live": "polite" });
+  const history = h("div", { id: "meta-history" });
+  const save = h("button", { type: "submit", id: "meta-save" }, "Save the description");
+  const arch = h("button", { type: "button", class: "secondary", id: trial.archived ? "meta-restore" : "meta-archive" }, trial.archived ? "Restore" : "Archive…");
+  const form = h("form", { "aria-labelledby": "meta-title" }, h("h2", { id: "meta-title" }, "What this trial is"),
+    !trial.kind ? h("p", { class: "warn", id: "meta-unknown" }, "Nothing could be read from the file name: say what the trial is so it can be analysed and diagnosed.") : null,
+    h("div", { class: "row" }, field("Kind", kind), field("Matching", ctl), field("Speed (m/s)", speed), field("Frequency (Hz)", freq), field("Notes", notes)),
+    h("div", { class: "row" }, save, arch), msg, history);
+  box.replaceChildren(form);
+  const num = (el) => (el.value.trim() === "" ? null : Number(el.value));
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    msg.replaceChildren();
+    const body = {};
+    const next = { kind: kind.value || null, controller: ctl.value || null, speed_mps: num(speed), frequency_hz: num(freq), notes: notes.value };
+    for (const [k, v] of Object.entries(next)) if (v !== (k === "notes" ? trial.notes || "" : trial[k])) body[k] = v;
+    if (!Object.keys(body).length) { msg.append(h("p", { class: "muted" }, "Nothing changed.")); return; }
+    try {
+      await api(`/trials/${id}`, { method: "PATCH", body });
+      toast("description saved"); location.reload();
+    } catch (err) { msg.append(errorBox(err)); }
+  });
+  arch.addEventListener("click", async () => {
+    try {
+      if (trial.archived) await api(`/trials/${id}/restore`, { method: "POST", body: {} });
+      else {
+        const reason = h("input", { id: "archive-reason", size: 40 });
+        if (!(await confirmDialog("Archive this trial?", h("div", {}, h("p", {}, "It disappears from the pickers and the review plots; nothing is deleted and it can be restored here."),
+          field("Why (optional)", reason)), "Archive"))) return;
+        await api(`/trials/${id}/archive`, { method: "POST", body: { reason: reason.value } });
+      }
+      location.reload();
+    } catch (err) { msg.append(errorBox(err)); }
+  });
+  const events = await api(`/trials/${id}/history`);
+  const WORDS = { kind: "kind", controller: "matching", speed_mps: "speed (m/s)", frequency_hz: "frequency (Hz)", notes: "notes" };
+  const show = (v) => (v === null || v === undefined || v === "" ? "—" : String(v));
+  history.replaceChildren(events.length ? h("details", {}, h("summary", {}, `History (${events.length})`), h("ul", { class: "plain" }, events.map((ev) => h("li", {},
+    `${new Date(ev.at).toLocaleString()}: `, ev.action === "trial_changed"
+      ? Object.keys(ev.detail.old || {}).map((k) => h("span", {}, `${WORDS[k] || k} `, h("span", { class: "diff-from" }, show(ev.detail.old[k])), " → ", h("span", { class: "diff-to" }, show(ev.detail.new?.[k])), "; "))
+      : `${ev.action === "trial_archived" ? "archived" : "restored"}${ev.detail.reason ? ` (${ev.detail.reason})` : ""}`)))) : null);
 }

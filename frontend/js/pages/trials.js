@@ -22,11 +22,17 @@ export async function render(root, query, { go }) {
   const list = h("div", { class: "panel", id: "trial-list" });
   root.append(h("h1", {}, "Trials"), form, recordPanel(await api("/devices"), () => refresh()), list);
 
+  const showArchived = h("input", { type: "checkbox", id: "show-archived", checked: query.archived === "1" });
+  showArchived.addEventListener("change", () => refresh());
   async function refresh() {
-    const trials = await api("/trials");
-    list.replaceChildren(h("h2", {}, "Recordings"), trials.length ? h("div", { class: "scroll" }, table([
+    const all = await api("/trials");
+    const archived = all.filter((t) => t.archived).length;
+    const trials = showArchived.checked ? all : all.filter((t) => !t.archived);
+    list.replaceChildren(h("h2", {}, "Recordings"),
+      archived ? h("p", {}, h("label", { class: "check" }, showArchived, ` show the ${archived} archived trial${archived > 1 ? "s" : ""}`)) : null,
+      trials.length ? h("div", { class: "scroll" }, table([
       { label: "Id", key: "id", num: true },
-      { label: "File", render: (t) => h("a", { href: `#/trial?id=${t.id}` }, t.filename) },
+      { label: "File", render: (t) => h("span", {}, h("a", { href: `#/trial?id=${t.id}` }, t.filename), t.archived ? h("span", { class: "badge warn" }, " archived") : null) },
       { label: "Kind", render: (t) => t.kind || h("span", { class: "warn" }, "unknown") },
       { label: "Controller", render: (t) => ({ sil: "off", mm: "on" })[t.controller] || "?" },
       { label: "Speed (m/s)", num: true, render: (t) => fmt(t.speed_mps) },
@@ -61,7 +67,9 @@ export async function render(root, query, { go }) {
           : h("p", { class: "ok" }, `${f.name}: stored as trial ${t.id} (${t.meta.rows} rows), `, h("span", { class: "warn" }, "but its kind, controller and speed could not be read from the name: "),
             h("a", { href: `#/trial?id=${t.id}` }, "set them on the trial page"), " before using it in a diagnosis."));
       } catch (err) {
-        msg.append(h("div", { class: "error", role: "alert" }, `${f.name}: ${err.message}`));
+        const dup = err.status === 409 && /trial (\d+)/.exec(err.problem?.detail || "");
+        msg.append(h("div", { class: "error", role: "alert" }, `${f.name}: ${err.message}`,
+          dup ? h("span", {}, " — ", h("a", { href: `#/trial?id=${dup[1]}` }, `open trial ${dup[1]} to correct what it is`)) : null));
       }
       done += f.size;
       bar.value = Math.round(100 * done / total); pct.textContent = `${bar.value} %`;

@@ -13,10 +13,11 @@ from refbike.service.deps import Reader, SessionDep, SettingsDep, TrialsUser
 from refbike.service.job_params import AnalysisParams
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import AnalysisIn, AnalysisOut, IdPath, ReviewIn, ReviewOut, TrialOut
+from refbike.service.schemas import (AnalysisIn, AnalysisOut, ArchiveIn, IdPath, ReviewIn, ReviewOut, TrialEventOut, TrialOut,
+                                    TrialPatch)
 from refbike.service.serializers import analysis_out, review_out, trial_out
+from refbike.service.trial_store import archive_trial, edit_trial, store_trial, trial_history
 from refbike.service.trial_store import get_trial as load_trial
-from refbike.service.trial_store import store_trial
 from refbike.store.models import Analysis, StoredTrial, TrialReview
 from refbike.store.repositories import NotFound
 
@@ -53,6 +54,29 @@ async def upload_trial(
 @router.get("/trials/{trial_id}", response_model=TrialOut, summary="One trial")
 def get_trial(trial_id: IdPath, _: Reader, db: SessionDep) -> dict:
     return trial_out(load_trial(db, trial_id))
+
+
+@router.patch("/trials/{trial_id}", response_model=TrialOut, summary="Correct a trial's metadata (old values kept in the audit log)")
+def patch_trial(trial_id: IdPath, body: TrialPatch, user: TrialsUser, db: SessionDep) -> dict:
+    changes = {k: getattr(body, k) for k in body.model_fields_set}
+    if changes.get("notes", "") is None:
+        changes["notes"] = ""
+    return trial_out(edit_trial(db, trial_id, changes, user.id))
+
+
+@router.post("/trials/{trial_id}/archive", response_model=TrialOut, summary="Archive a trial (hidden from pickers; never deleted)")
+def archive(trial_id: IdPath, body: ArchiveIn, user: TrialsUser, db: SessionDep) -> dict:
+    return trial_out(archive_trial(db, trial_id, True, user.id, body.reason))
+
+
+@router.post("/trials/{trial_id}/restore", response_model=TrialOut, summary="Bring an archived trial back")
+def restore(trial_id: IdPath, body: ArchiveIn, user: TrialsUser, db: SessionDep) -> dict:
+    return trial_out(archive_trial(db, trial_id, False, user.id, body.reason))
+
+
+@router.get("/trials/{trial_id}/history", response_model=list[TrialEventOut], summary="Edits and archiving of a trial, oldest first")
+def history(trial_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
+    return [{"id": e.id, "at": e.at, "user_id": e.user_id, "action": e.action, "detail": e.detail} for e in trial_history(db, trial_id)]
 
 
 @router.get("/trials/{trial_id}/content", summary="The uploaded bytes, verbatim",
