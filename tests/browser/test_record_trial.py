@@ -35,5 +35,12 @@ def test_record_a_trial_from_the_page(page, server):
         link.wait_for(timeout=30000)
         shot(page, "trials-recorded")
         assert "eigen_normal_sil6.5n2_14.4kph.log" in link.text_content()
+        # never a real file's name, and marked simulated wherever it is listed (issue 16, item 2)
+        tid = int(link.get_attribute("href").split("=")[1])
+        stored = page.request.get(f"/api/trials/{tid}").json()
+        assert stored["filename"].startswith("sim") and stored["meta"]["recording"]["simulated"] is True
+        row = page.locator("#trial-list tbody tr", has=page.locator(f'a[href="#/trial?id={tid}"]'))
+        assert row.locator('[data-provenance="simulated"]').count() == 1 and name in row.inner_text()
         link.click()
         wait_ready(page, "trial")
+        page.locator('h1 + p [data-provenance="simulated"]').wait_for()

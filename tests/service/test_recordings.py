@@ -54,7 +54,11 @@ def test_record_an_impulse_trial_from_the_simulated_bike(env: Env, simbike: str)
     res = job["result"]
     assert res["stopped_by"] == "duration" and res["perturbations_sent"] >= 1 and res["rows"] >= 600, res
     trial = c.get(f"/api/trials/{res['trial_id']}", headers=h).json()
-    assert trial["filename"] == "eigen_normal_sil6.5n2_14.4kph.log"
+    # never a real recording's name, and where it came from is recorded (issue 16, item 2)
+    assert trial["filename"] == f"sim{job_id:04d}_eigen_normal_sil6.5n2_14.4kph.log"
+    rec_info = trial["meta"]["recording"]
+    assert rec_info["simulated"] is True and rec_info["device"].startswith("simbike-") and rec_info["firmware"]
+    assert rec_info["gain_table_hash"] is None  # nothing was pushed to it
     assert trial["kind"] == "impulse" and trial["controller"] == "sil" and trial["speed_mps"] == 4.0
     content = c.get(f"/api/trials/{res['trial_id']}/content", headers=h)
     lines = content.content.decode().splitlines()
@@ -97,7 +101,7 @@ def test_stop_ends_a_recording_and_stores_it(env: Env, simbike: str) -> None:
     assert job["status"] == "succeeded", job
     assert job["result"]["stopped_by"] == "stop request" and job["result"]["rows"] >= 100
     trial = c.get(f"/api/trials/{job['result']['trial_id']}", headers=h).json()
-    assert trial["controller"] == "sil" and trial["filename"] == "eigen_normal_sil6.5n2_10.8kph.log"
+    assert trial["controller"] == "sil" and trial["filename"] == f"sim{job_id:04d}_eigen_normal_sil6.5n2_10.8kph.log"
     assert c.post(f"/api/recordings/{job_id}/stop", headers=h).status_code == 409
 
 
@@ -115,6 +119,8 @@ def test_record_the_legacy_csv_stream(env: Env, csv_simbike: str) -> None:
     assert res["source"] == "csv" and res["rows"] >= 200 and res["perturbations_sent"] == 0 and res["notes"], res
     trial = c.get(f"/api/trials/{res['trial_id']}", headers=h).json()
     assert trial["controller"] == "mm" and trial["meta"]["columns"][0] == "sil_command" and len(trial["meta"]["columns"]) == 13
+    # a legacy stream cannot say whether it is simulated: recorded as unknown, named as a recording
+    assert trial["meta"]["recording"]["simulated"] is None and trial["filename"].startswith(f"rec{job_id:04d}_")
 
 
 def test_record_a_sine_trial(env: Env, simbike: str) -> None:
@@ -130,7 +136,7 @@ def test_record_a_sine_trial(env: Env, simbike: str) -> None:
     job = c.get(f"/api/jobs/{job_id}", headers=h).json()
     assert job["status"] == "succeeded", job
     trial = c.get(f"/api/trials/{job['result']['trial_id']}", headers=h).json()
-    assert trial["filename"] == "bode_normal_4mps_1.0Hz.log" and trial["frequency_hz"] == 1.0
+    assert trial["filename"] == f"sim{job_id:04d}_bode_normal_4mps_1.0Hz.log" and trial["frequency_hz"] == 1.0
     with env.sessions()() as db:
         rec = read_trial(db.get(StoredTrial, trial["id"]))
     bode = analyse_recording(rec, file=trial["filename"]).as_dict()["bode"]

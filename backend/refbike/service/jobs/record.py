@@ -24,10 +24,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import update
+from sqlalchemy import select, update
 
 from device_bridge.errors import BridgeError, DeviceNack
-from device_bridge.messages import Ack, ControllerMode, Perturb, PerturbationKind, SimSetSpeed
+from device_bridge.messages import Ack, ControllerMode, Hello, HelloReply, Perturb, PerturbationKind, SimSetSpeed
 from device_bridge.push import set_controller
 from device_bridge.telemetry import CsvStreamRecorder, FramedTelemetryRecorder
 from device_bridge.transport import SerialTransport
@@ -37,7 +37,7 @@ from refbike.service.job_params import MAX_DURATION_S
 from refbike.service.job_queue import temp_prefix
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
 from refbike.service.trial_store import store_trial
-from refbike.store.models import Device, Job
+from refbike.store.models import Device, Job, Push, StoredGainTable
 from refbike.trials.filenames import trial_file_name
 
 __all__ = ["run", "is_legacy_csv"]
@@ -106,13 +106,24 @@ class _Perturber:
             self._next = None
 
 
-def _configure(link: Any, speed_mps: float, controller: str) -> list[str]:
-    """Treadmill speed (simulator only) and controller state; returns notes on what was refused."""
+def _identify(link: Any) -> str | None:
+    """The firmware version the device reports in its HELLO reply (None when it does not answer one)."""
+    try:
+        return link.request(Hello(), HelloReply).firmware_version or None
+    except BridgeError:
+        return None
+
+
+def _configure(link: Any, speed_mps: float, controller: str, provenance: dict[str, Any]) -> list[str]:
+    """Treadmill speed (simulator only) and controller state; returns notes on what was refused.
+    Whether the device took the treadmill speed tells a simulated bike from a real one."""
     notes = []
     try:
         link.request(SimSetSpeed(float(speed_mps)), Ack)
+        provenance["simulated"] = True
     except DeviceNack:  # real firmware: the treadmill sets the speed
         notes.append("speed not set (not a simulator)")
+        provenance["simulated"] = False
     try:
         set_controller(link, ControllerMode.TABLE if controller == "mm" else ControllerMode.SIL)
     except DeviceNack as exc:
@@ -135,6 +146,10 @@ def run(ctx: JobContext) -> dict[str, Any]:
         if device is None:
             raise JobFailed(f"no device {p['device_id']}", "device_id")
         url, device_name, legacy = device.serial_url, device.name, is_legacy_csv(device, p.get("legacy_csv"))
+        # the table on the bike: the newest push the device confirmed
+        pushed = db.scalar(select(StoredGainTable.content_hash).join(Push, Push.gain_table_id == StoredGainTable.id)
+                           .where(Push.device_id == device.id, Push.outcome == "succeeded").order_by(Push.id.desc()).limit(1))
+    provenance: dict[str, Any] = {"simulated": None, "firmware": None, "gain_table_hash": pushed}
     filename = trial_file_name(kind, controller, speed, frequency)
     notes: list[str] = []
     stopped_by = "duration"
@@ -152,7 +167,8 @@ def run(ctx: JobContext) -> dict[str, Any]:
                     notes.append("legacy CSV firmware takes no commands: no perturbations sent")
             else:
                 link = SerialTransport(url).open()
-                notes += _configure(link, speed, controller)
+                provenance["firmware"] = _identify(link)
+                notes += _configure(link, speed, controller, provenance)
                 perturber = _Perturber(link, p.get("perturbation"), kind, frequency, duration)
                 recorder = FramedTelemetryRecorder(link)
                 recorder.start(path)
@@ -195,7 +211,9 @@ def run(ctx: JobContext) -> dict[str, Any]:
         raise JobFailed(f"no telemetry arrived from {device_name} ({url}) in {seconds:.1f} s", "device_id")
     info = {"device_id": p["device_id"], "device": device_name, "job_id": ctx.job_id, "source": "csv" if legacy else "frames",
             "seconds": round(seconds, 2), "rows": rows, "gaps": gaps,
-            "stopped_by": stopped_by, "perturbations_sent": perturber.sent, "notes": notes + perturber.errors}
+            "stopped_by": stopped_by, "perturbations_sent": perturber.sent, "notes": notes + perturber.errors, **provenance}
+    # a recording never borrows a real file's name: the job and whether it was simulated lead it
+    filename = f"{'sim' if provenance['simulated'] else 'rec'}{ctx.job_id:04d}_{filename}"
     with ctx.sessions() as db:
         try:
             row = store_trial(db, content, filename, ctx.user_id, kind=kind, controller=controller, speed_mps=speed,
