@@ -190,7 +190,8 @@ def test_push_to_the_simulated_bike_activates_the_table(env: Env) -> None:
             assert shown["table_hash"] == table["content_hash"]
             assert shown["safety"]["passed"] is True
             assert {k["name"] for k in shown["safety"]["checks"]} >= {"stability", "gain_limits", "perturbation_torque"}
-            assert all({"value", "limit", "message", "passed"} <= set(k) for k in shown["safety"]["checks"])
+            assert all({"name", "message", "passed"} <= set(k) for k in shown["safety"]["checks"])
+            assert any(k.get("value") is not None and k.get("limit") is not None for k in shown["safety"]["checks"])
         assert table["content_hash"][:12] in done["detail"]
         assert job["result"]["table_hash"] == table["content_hash"] and "table_hash" not in job["result"]["result"]
 

@@ -71,8 +71,26 @@ class MatchSensitivityParams(Strict):
     options: SensitivityOptions | None = Field(default=None, description="overrides of refbike.sensitivity.job.DEFAULT_OPTIONS")
 
 
+class SafetyCheckIn(Strict):
+    """One check of the safety gate, as the gate reported it."""
+
+    name: str = Field(max_length=64)
+    passed: bool
+    message: str = Field(max_length=2000)
+    value: float | None = None
+    limit: float | None = None
+
+
+class SafetyReportIn(Strict):
+    passed: bool
+    checks: list[SafetyCheckIn] = Field(max_length=32)
+
+
 class PushParams(Strict):
     push_id: Id
+    #: the gate's report at submission (every push shows it) and the pushed table's content_hash
+    safety: SafetyReportIn | None = None
+    table_hash: str | None = Field(default=None, pattern=r"^[0-9a-f]{64}$")
 
 
 class AnalysisOptions(Strict):
