@@ -237,6 +237,10 @@ def test_push_shows_the_safety_gate_and_one_table_hash(page, server):
         page.locator("#push-confirm-name").fill(name)
         page.locator("#confirm-ok").click()
         page.locator("#push-status .ok", has_text="succeeded").wait_for(timeout=60_000)
+        # the simulated bike goes away with this test: retire it so no later page probes a dead port
+        dev = next(d for d in page.request.get("/api/devices").json() if d["name"] == name)
+        r = page.request.patch(f"/api/devices/{dev['id']}", headers={"X-CSRF-Token": _csrf(page)}, data={"version": dev["version"], "retired": True})
+        assert r.ok, r.text()
     push = page.request.get("/api/pushes").json()[0]
     # the gate's report on a push that passed: each check with its value and limit
     rows = page.locator("#push-safety tbody tr")
@@ -244,7 +248,7 @@ def test_push_shows_the_safety_gate_and_one_table_hash(page, server):
     for i, check in enumerate(push["safety"]["checks"]):
         cells = rows.nth(i).locator("td").all_inner_texts()
         assert cells[1] == "passed"
-        if check["limit"] is not None:
+        if check.get("limit") is not None:
             assert float(cells[3]) == pytest.approx(check["limit"], rel=1e-3)
     # one hash: the table's, on the page, in the push record and its detail
     assert push["table_hash"] == table["content_hash"]
