@@ -23,6 +23,7 @@ import serial
 from device_bridge.errors import BridgeError, LinkError
 from device_bridge.messages import Ack, Message, Telemetry, TelemetryControl
 from device_bridge.transport import SerialTransport
+from device_bridge.url_policy import UrlPolicy, open_serial
 from refbike.trials.teensy_log import parse_teensy_row
 from refbike.trials.teensy_writer import TeensyLogWriter
 
@@ -104,9 +105,10 @@ class CsvStreamRecorder:
     counted in ``skipped``.
     """
 
-    def __init__(self, url: str, *, baudrate: int = 115200) -> None:
+    def __init__(self, url: str, *, baudrate: int = 115200, policy: UrlPolicy | None = None) -> None:
         self.url = url
         self.baudrate = baudrate
+        self.policy = policy  # the URLs that may be opened; default the process's
         self.rows = 0
         self.skipped = 0
         self.error: Exception | None = None
@@ -117,10 +119,10 @@ class CsvStreamRecorder:
     def start(self, path: str | os.PathLike[str]) -> None:
         self.writer = TeensyLogWriter(path)
         try:
-            port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=0.05)
-        except (serial.SerialException, OSError, ValueError) as exc:
+            port = open_serial(self.url, self.policy, baudrate=self.baudrate, timeout=0.05)
+        except LinkError:
             self.writer.close()
-            raise LinkError(f"cannot open {self.url}: {exc}") from exc
+            raise
         self._stop.clear()
         self._thread = threading.Thread(target=self._pump, args=(port,), name="csv-recorder", daemon=True)
         self._thread.start()

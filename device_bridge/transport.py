@@ -21,6 +21,7 @@ import serial
 
 from device_bridge.errors import DeviceNack, LinkLost, LinkTimeout, MessageError
 from device_bridge.framing import Frame, FrameDecoder
+from device_bridge.url_policy import UrlPolicy, open_serial
 from device_bridge.messages import (
     BootNotice,
     Message,
@@ -63,8 +64,8 @@ class SerialTransport:
     Parameters
     ----------
     url : str
-        Anything ``serial.serial_for_url`` opens: ``/dev/ttyACM0``, ``/dev/pts/5``,
-        ``socket://127.0.0.1:5555``, ``loop://``.
+        A pyserial URL the ``policy`` allows: ``/dev/ttyACM0``, ``/dev/pts/5``,
+        ``socket://127.0.0.1:5555``, ``loop://`` (tests only).
     baudrate : float or None
         Line rate, bit/s; also used to stretch deadlines by the wire time. None: no stretch.
     reply_timeout : float
@@ -78,6 +79,9 @@ class SerialTransport:
     on_unsolicited : callable, optional
         Called with each unsolicited ``Message`` (``Telemetry``, ``BootNotice``), from the thread
         that is reading.
+    policy : UrlPolicy, optional
+        The URLs that may be opened (checked at every open); default the process's
+        (:func:`device_bridge.url_policy.active_policy`).
     """
 
     def __init__(
@@ -90,8 +94,10 @@ class SerialTransport:
         reconnect_attempts: int = 3,
         reconnect_delay: float = 0.05,
         on_unsolicited: Callable[[Message], Any] | None = None,
+        policy: UrlPolicy | None = None,
     ) -> None:
         self.url = url
+        self.policy = policy
         self.baudrate = baudrate
         self.reply_timeout = reply_timeout
         self.retries = retries
@@ -107,16 +113,16 @@ class SerialTransport:
 
     # -- lifecycle -------------------------------------------------------------------------
     def open(self) -> SerialTransport:
-        """Open the port (idempotent). Raises ``LinkLost`` if it cannot be opened."""
+        """Open the port (idempotent).
+
+        Raises ``DeviceUrlRefused`` if the policy refuses the URL, ``LinkLost`` if it cannot be opened.
+        """
         with self._lock:
             if self._port is None:
-                try:
-                    kwargs: dict[str, Any] = {"timeout": _READ_SLICE_S, "write_timeout": 2.0}
-                    if self.baudrate:
-                        kwargs["baudrate"] = int(self.baudrate)
-                    self._port = serial.serial_for_url(self.url, **kwargs)
-                except (serial.SerialException, OSError, ValueError) as exc:
-                    raise LinkLost(f"cannot open {self.url}: {exc}") from exc
+                kwargs: dict[str, Any] = {"timeout": _READ_SLICE_S, "write_timeout": 2.0}
+                if self.baudrate:
+                    kwargs["baudrate"] = int(self.baudrate)
+                self._port = open_serial(self.url, self.policy, **kwargs)
                 self.decoder.reset()
                 self._was_open = True
         return self

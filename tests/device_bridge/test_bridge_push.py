@@ -17,6 +17,7 @@ from device_bridge.simbike import BikeServer, SimulatedFirmware
 from device_bridge.simbike.table_store import TableStore
 from device_bridge.table import DeviceImage
 from device_bridge.transport import SerialTransport
+from device_bridge.url_policy import UrlPolicy
 
 
 def _transport(server: BikeServer, **options) -> SerialTransport:
@@ -123,7 +124,7 @@ def test_old_firmware_refuses_a_compensated_table_rather_than_ignoring_it(rng) -
 
 def test_request_to_a_silent_peer_times_out_after_the_retries() -> None:
     # loop:// echoes our own requests back: no reply ever arrives.
-    transport = SerialTransport("loop://", baudrate=None, reply_timeout=0.01, retries=2)
+    transport = SerialTransport("loop://", baudrate=None, reply_timeout=0.01, retries=2, policy=UrlPolicy(allow_loop=True))
     with transport, pytest.raises(LinkTimeout):
         transport.request(StatusRequest(), StatusReply)
     assert transport.stats.retries == 2 and transport.stats.timeouts == 3

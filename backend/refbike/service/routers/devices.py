@@ -10,7 +10,8 @@ from refbike.service.design_loading import solve_revision
 from refbike.service.device_reachability import is_legacy_csv, probe_device
 from refbike.service.errors import Invalid
 from refbike.service.gain_table_store import push_gate
-from refbike.service.deps import PusherUser, Reader, SessionDep
+from refbike.service.deps import PusherUser, Reader, SessionDep, SettingsDep
+from refbike.service.device_urls import check_device_url
 from refbike.service.encoding import plain
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
@@ -35,7 +36,8 @@ def list_devices(_: Reader, db: SessionDep) -> list[dict]:
 
 
 @router.post("/devices", response_model=DeviceOut, status_code=201, summary="Register a device")
-def create_device(body: DeviceIn, user: PusherUser, db: SessionDep) -> dict:
+def create_device(body: DeviceIn, user: PusherUser, db: SessionDep, settings: SettingsDep) -> dict:
+    check_device_url(settings, body.serial_url)
     if db.scalar(select(Device.id).where(Device.name == body.name)) is not None:
         raise Problem(409, "Conflict", f"device name {body.name!r} is taken", "name")
     row = Device(name=body.name, serial_url=body.serial_url, notes=body.notes, version=1, created_by=user.id)
@@ -61,7 +63,9 @@ def device_reachability(device_id: IdPath, _: Reader, db: SessionDep) -> dict:
 
 @router.patch("/devices/{device_id}", response_model=DeviceOut, summary="Edit a device (old values kept in the audit log)",
               responses={409: {"description": "Based on an outdated version; `current` holds the device now"}})
-def patch_device(device_id: IdPath, body: DevicePatch, user: PusherUser, db: SessionDep) -> dict:
+def patch_device(device_id: IdPath, body: DevicePatch, user: PusherUser, db: SessionDep, settings: SettingsDep) -> dict:
+    if body.serial_url is not None:
+        check_device_url(settings, body.serial_url)
     row = _device(db, device_id)
     changes = body.model_dump(exclude_unset=True, exclude={"version"})
     if "name" in changes and db.scalar(select(Device.id).where(Device.name == changes["name"], Device.id != device_id)):
