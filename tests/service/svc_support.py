@@ -114,7 +114,8 @@ def migrated_url(db_url: str) -> str:
 
 def test_settings(url: str, **overrides) -> Settings:
     base = dict(database_url=url, argon2_time_cost=1, argon2_memory_kib=1024, jobs_in_process=False,
-                login_max_failures=5, jobs_poll_seconds=0.05)
+                login_max_failures=5, jobs_poll_seconds=0.05,
+                cookie_secure=False, device_allow_loop=True)  # TestClient speaks plain http; pushes go to loop://
     base.update(overrides)
     return Settings(**base)
 

@@ -165,7 +165,7 @@ def test_push_records_who_when_which_and_outcome(env: Env) -> None:
 
 
 def test_openapi_documents_every_route_and_the_problem_schema(env: Env) -> None:
-    schema = env.client.get("/openapi.json").json()
+    schema = env.client.get("/openapi.json", headers=env.h("viewer")).json()
     assert "ProblemModel" in schema["components"]["schemas"]
     assert len(schema["paths"]) >= 40
     put = schema["paths"]["/api/bicycles/{bicycle_id}"]["put"]

@@ -142,7 +142,7 @@ def _path(template: str, w: dict[str, Any], extra: dict[str, Any]) -> str:
 
 
 def test_every_route_is_in_the_table(env: Env) -> None:
-    paths = env.client.get("/openapi.json").json()["paths"]
+    paths = env.client.get("/openapi.json", headers=env.h("viewer")).json()["paths"]
     app_routes = {(m.upper(), p) for p, ops in paths.items() for m in ops}
     table = {(m, p) for m, p, _, _ in ROUTES} | PUBLIC
     assert app_routes == table

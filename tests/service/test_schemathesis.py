@@ -32,7 +32,7 @@ def fuzz_env(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def api_schema(fuzz_env):
-    return schemathesis.openapi.from_asgi("/openapi.json", fuzz_env.client.app)
+    return schemathesis.openapi.from_asgi("/openapi.json", fuzz_env.client.app, headers=fuzz_env.h("viewer"))
 
 
 schema = schemathesis.pytest.from_fixture("api_schema")

@@ -59,6 +59,9 @@ def run(args: argparse.Namespace) -> dict | None:
 
     if args.data_dir:
         os.environ["REFBIKE_DATA_DIR"] = os.path.abspath(args.data_dir)
+    if args.demo:
+        # the demo serves plain http on loopback, where a Secure cookie would never be sent back
+        os.environ.setdefault("REFBIKE_COOKIE_SECURE", "false")
     settings = Settings()
     # the worker processes build their settings from the environment: pin the folder they use
     os.environ["REFBIKE_DATA_DIR"] = str(settings.data_dir.resolve())

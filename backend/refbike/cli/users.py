@@ -26,7 +26,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> dict | None:
-    from sqlalchemy import select
+    from sqlalchemy import func, select
 
     from refbike.service import auth
     from refbike.service.db import make_engine, make_sessionmaker
@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> dict | None:
             if args.users_command == "list":
                 users = db.scalars(select(User).order_by(User.id))
                 return {"users": [{"id": u.id, "username": u.username, "role": u.role, "active": u.active} for u in users]}
-            if db.scalar(select(User.id).where(User.username == args.username)) is not None:
+            if db.scalar(select(User.id).where(func.lower(User.username) == args.username.lower())) is not None:
                 raise ValueError(f"username: {args.username!r} already exists")
             generated = not args.password_stdin
             password = auth.random_password() if generated else sys.stdin.readline().rstrip("\r\n")

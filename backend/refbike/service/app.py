@@ -33,6 +33,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     The schema is not created here: run ``alembic upgrade head`` (``refbike serve`` does it).
     """
     settings = settings or Settings()
+    from device_bridge import url_policy
+
+    url_policy.configure(settings.device_url_policy())  # the bridge checks every open against it
     engine = make_engine(settings.sqlalchemy_url)
     sessions = make_sessionmaker(engine)
 
@@ -76,6 +79,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.sessionmaker = sessions
     app.state.eigen_cache = EigenCache(settings.eigen_cache_bytes)  # eigenvalues of immutable revisions
     install_problem_handlers(app)
+    from refbike.service.security_headers import install_middleware
+
+    install_middleware(app, settings)  # body limits, the docs behind login, security headers
 
     @app.exception_handler(NotFound)
     async def _not_found(_: Request, exc: NotFound) -> JSONResponse:

@@ -15,7 +15,7 @@ from functools import lru_cache
 
 from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
-from sqlalchemy import delete, func, select
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
 from refbike.service.settings import Settings
@@ -24,7 +24,7 @@ from refbike.store.models import ROLES, ApiToken, AuthSession, LoginFailure, Use
 __all__ = [
     "SESSION_COOKIE", "CSRF_COOKIE", "CSRF_HEADER", "PERMISSIONS", "allowed",
     "hash_password", "verify_password", "new_token", "token_hash", "random_password",
-    "create_user", "create_session", "create_api_token", "check_rate_limit", "record_failure",
+    "create_user", "create_session", "create_api_token", "revoke_credentials", "check_rate_limit", "record_failure",
 ]
 
 SESSION_COOKIE = "refbike_session"
@@ -122,17 +122,34 @@ def create_api_token(db: Session, user: User, name: str, days: float | None) -> 
     return token, row
 
 
+def revoke_credentials(db: Session, user_id: int) -> None:
+    """End every session and revoke every bearer token of a user (password change, deactivation)."""
+    now = utcnow()
+    for table in (AuthSession, ApiToken):
+        db.execute(update(table).where(table.user_id == user_id, table.revoked_at.is_(None)).values(revoked_at=now))
+
+
 def check_rate_limit(db: Session, settings: Settings, username: str, client: str) -> float | None:
-    """Seconds to wait if this user name or client has failed too often recently, else None."""
+    """Seconds to wait before this login may be tried, else None.
+
+    Three counts over the window: failures of this user name from this client address
+    (``login_max_failures``), of this address over every name (4x that: one address guessing many
+    names) and of this name over every address (``login_user_max_failures``, much higher). The
+    first is the lockout; since it is per address, five wrong guesses from one address do not
+    lock the account's owner out everywhere, and the third still slows a guesser with many addresses.
+    """
     since = utcnow() - timedelta(seconds=settings.login_window_seconds)
     db.execute(delete(LoginFailure).where(LoginFailure.at < since))
-    by_user = db.scalar(select(func.count()).select_from(LoginFailure).where(LoginFailure.username == username, LoginFailure.at >= since))
-    by_client = db.scalar(select(func.count()).select_from(LoginFailure).where(LoginFailure.client == client, LoginFailure.at >= since))
-    if (by_user or 0) >= settings.login_max_failures or (by_client or 0) >= 4 * settings.login_max_failures:
-        oldest = db.scalar(select(func.min(LoginFailure.at)).where(LoginFailure.at >= since,
-                                                                   (LoginFailure.username == username) | (LoginFailure.client == client)))
-        wait = settings.login_window_seconds - (utcnow() - oldest).total_seconds() if oldest else settings.login_window_seconds
-        return max(1.0, wait)
+    recent = select(func.count(), func.min(LoginFailure.at)).where(LoginFailure.at >= since)
+    limits = (
+        (LoginFailure.username == username) & (LoginFailure.client == client), settings.login_max_failures), (
+        LoginFailure.client == client, 4 * settings.login_max_failures), (
+        LoginFailure.username == username, settings.login_user_max_failures)
+    for where, limit in limits:
+        count, oldest = db.execute(recent.where(where)).one()
+        if (count or 0) >= limit:
+            wait = settings.login_window_seconds - (utcnow() - oldest).total_seconds() if oldest else settings.login_window_seconds
+            return max(1.0, wait)
     return None
 
 

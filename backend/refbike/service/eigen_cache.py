@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 from fastapi.responses import Response
+from starlette.concurrency import run_in_threadpool
 
 from refbike.service.encoding import render_json
 from refbike.service.schemas import EigenOut
@@ -30,8 +31,8 @@ __all__ = ["EigenCache", "grid_key", "render_json", "eigen_response"]
 
 
 def grid_key(speeds: np.ndarray) -> bytes:
-    """The speed grid as exact float64 bytes: ``0:10:3`` and ``0,5,10`` are the same key."""
-    return np.ascontiguousarray(speeds, dtype=np.float64).tobytes()
+    """The speed grid as exact float64 bytes: ``0:10:3``, ``0,5,10`` and ``-0,5,10`` are the same key."""
+    return (np.ascontiguousarray(speeds, dtype=np.float64) + 0.0).tobytes()  # + 0.0 turns -0.0 into 0.0
 
 
 class EigenCache:
@@ -90,7 +91,8 @@ class EigenCache:
             self.hits = self.misses = 0
 
 
-def eigen_response(cache: EigenCache, key: tuple, speeds: np.ndarray, compute_doc: Callable[[], dict[str, Any]]) -> Response:
+async def eigen_response(cache: EigenCache, key: tuple, speeds: np.ndarray,
+                         compute_doc: Callable[[], dict[str, Any]]) -> Response:
     """The JSON response of an eigenvalue route, from the cache or computed, validated and stored.
 
     ``key`` names the immutable revision (kind, parent id, version, revision id); the speed grid is
@@ -101,5 +103,10 @@ def eigen_response(cache: EigenCache, key: tuple, speeds: np.ndarray, compute_do
     def compute() -> bytes:
         return render_json(EigenOut.model_validate(compute_doc()).model_dump(mode="json"))
 
-    body = cache.get_or_compute((*key, grid_key(speeds)), compute)
+    full_key = (*key, grid_key(speeds))
+    body = cache.get(full_key)  # a hit is a dict lookup: answered on the event loop
+    if body is None:
+        # a sweep is up to MAX_SPEEDS eigenproblems (~1 s): off the event loop, so other requests go on
+        body = await run_in_threadpool(compute)
+        cache.put(full_key, body)
     return Response(body, media_type="application/json")

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from fastapi import Path
 from pydantic import BaseModel, Field
 
+from device_bridge.table import MAX_ROWS as DEVICE_MAX_ROWS
 from refbike.service.fields import MAX_ID, Id, SilIn, SolveAtIn, Strict
 from refbike.service.job_params import AnalysisOptions, MatchSensitivityParams, SensitivityParams
 from refbike.store.models import ROLES
@@ -177,9 +178,10 @@ class EigenOut(BaseModel):
 # --- gain tables, devices, pushes ---------------------------------------------------------------
 class GainTableIn(Strict):
     name: str = Field(min_length=1, max_length=200)
-    speeds: list[float] = Field(min_length=1, max_length=10000, description="strictly increasing, m/s")
-    F_total: list[list[float]] = Field(description="per speed [f1, f2, f3, f4]")
-    G: list[list[float]] = Field(description="per speed [g1, g2]")
+    speeds: list[float] = Field(min_length=1, max_length=DEVICE_MAX_ROWS,
+                                description=f"strictly increasing, m/s; at most {DEVICE_MAX_ROWS} (the device's row limit)")
+    F_total: list[list[float]] = Field(max_length=DEVICE_MAX_ROWS, description="per speed [f1, f2, f3, f4]")
+    G: list[list[float]] = Field(max_length=DEVICE_MAX_ROWS, description="per speed [g1, g2]")
     design_id: Id | None = None
     design_version: int | None = Field(default=None, ge=1, le=MAX_ID)
     notes: str = Field(default="", max_length=20000)

@@ -48,7 +48,14 @@ class _FairServer(uvicorn.Server):
 
 
 def _config(host: str, port: int, log_level: str, access_log: bool) -> uvicorn.Config:
-    return uvicorn.Config(APP, factory=True, host=host, port=port, log_level=log_level, access_log=access_log, backlog=1)
+    # X-Forwarded-For / -Proto are believed only from the proxies the settings name: uvicorn's
+    # default trusts loopback, so a client there could pick its own address (and dodge the
+    # login lockout) by sending the header
+    from refbike.service.settings import Settings
+
+    proxies = Settings().trusted_proxies
+    return uvicorn.Config(APP, factory=True, host=host, port=port, log_level=log_level, access_log=access_log, backlog=1,
+                          proxy_headers=bool(proxies), forwarded_allow_ips=",".join(proxies) if proxies else "")
 
 
 def _worker(host: str, port: int, log_level: str, access_log: bool, sock: socket.socket) -> None:

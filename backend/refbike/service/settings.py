@@ -13,6 +13,8 @@ from typing import Literal
 from pydantic import AliasChoices, Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from device_bridge.url_policy import DEFAULT_HOSTS, DEFAULT_PATH_PATTERNS, UrlPolicy
+
 __all__ = ["Settings", "default_sqlite_url"]
 
 
@@ -34,11 +36,15 @@ class Settings(BaseSettings):
     database_url: str | None = Field(
         default=None, validation_alias=AliasChoices("DATABASE_URL", "REFBIKE_DATABASE_URL", "database_url")
     )
-    #: mark cookies Secure (set it behind HTTPS)
-    cookie_secure: bool = False
+    #: mark cookies Secure (the demo turns it off: it serves plain http on loopback)
+    cookie_secure: bool = True
     session_hours: float = Field(default=12.0, gt=0)
-    #: failed logins allowed per user name (and per client address) within the window
+    #: failed logins allowed per (user name, client address) within the window; a client may fail
+    #: 4x as often over all user names, and a user name 10x as often over all addresses
     login_max_failures: int = Field(default=5, ge=1)
+    #: failed logins of one user name over all addresses before that name backs off (slower,
+    #: so that locking a victim out takes many addresses, not five guesses)
+    login_user_max_failures: int = Field(default=50, ge=1)
     login_window_seconds: float = Field(default=300.0, gt=0)
     #: argon2id cost (the defaults are argon2-cffi's RFC 9106 "low memory" profile)
     argon2_time_cost: int = Field(default=3, ge=1)
@@ -54,7 +60,21 @@ class Settings(BaseSettings):
     #: the Dask scheduler studies run on (``tcp://host:8786``); none: a local cluster of ``dask_workers``
     dask_scheduler: str | None = Field(default=None, max_length=500)
     dask_workers: int = Field(default=2, ge=1, le=32)
+    #: largest recording upload (multipart body), bytes
     max_upload_bytes: int = Field(default=64 * 1024 * 1024, gt=0)
+    #: largest body of every other request (JSON), bytes
+    max_json_bytes: int = Field(default=2 * 1024 * 1024, gt=0)
+    #: hosts ``socket://`` and ``rfc2217://`` devices may be on (``device_bridge.url_policy``);
+    #: from the environment as a JSON list
+    device_hosts: list[str] = Field(default_factory=lambda: list(DEFAULT_HOSTS))
+    #: full-match regular expressions of the serial device paths that may be registered
+    device_path_patterns: list[str] = Field(default_factory=lambda: list(DEFAULT_PATH_PATTERNS))
+    #: allow ``loop://`` devices (pyserial's echo port): tests only
+    device_allow_loop: bool = False
+    #: client addresses of reverse proxies whose ``X-Forwarded-For`` is believed; empty: none is
+    trusted_proxies: list[str] = Field(default_factory=list)
+    #: serve ``/docs`` and ``/openapi.json`` without logging in
+    docs_public: bool = False
     #: bytes of eigenvalue responses of (immutable) revisions kept per process; 0 turns the cache off
     eigen_cache_bytes: int = Field(default=32 * 1024 * 1024, ge=0)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
@@ -69,6 +89,10 @@ class Settings(BaseSettings):
             if value.startswith(prefix):
                 return "postgresql+psycopg://" + value[len(prefix):]
         return value
+
+    def device_url_policy(self) -> UrlPolicy:
+        """The device URLs that may be registered and opened."""
+        return UrlPolicy(tuple(self.device_hosts), self.device_allow_loop, tuple(self.device_path_patterns))
 
     @property
     def sqlalchemy_url(self) -> str:

@@ -61,13 +61,13 @@ def me(user: CurrentUser) -> dict:
     return user_out(user)
 
 
-@router.post("/password", status_code=204, summary="Change one's own password (ends other sessions)")
+@router.post("/password", status_code=204, summary="Change one's own password (ends every session and revokes every bearer token)")
 def change_password(body: PasswordChange, user: CurrentUser, db: SessionDep, settings: SettingsDep) -> Response:
     me_row = db.get(User, user.id)
     if not auth.verify_password(settings, me_row, body.current_password):
         raise Problem(403, "Wrong password", "the current password is wrong", "current_password")
     me_row.password_hash = auth.hash_password(settings, body.new_password)
-    db.execute(update(AuthSession).where(AuthSession.user_id == user.id, AuthSession.revoked_at.is_(None)).values(revoked_at=utcnow()))
+    auth.revoke_credentials(db, user.id)
     db.add(AuditEvent(user_id=user.id, action="password_changed", entity="user", entity_id=user.id, detail={}))
     db.commit()
     return Response(status_code=204)

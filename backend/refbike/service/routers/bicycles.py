@@ -122,5 +122,5 @@ async def eigenvalues(request: Request, bicycle_id: IdPath, _: Reader, db: Sessi
                       version: int | None = Query(default=None, ge=1, le=MAX_ID)) -> Response:
     rev_id, rev_version = repo.bicycle_revision_id(db, bicycle_id, version)  # immutable: cached per (revision, grid)
     grid = parse_grid(speeds)
-    return eigen_response(request.app.state.eigen_cache, ("bicycle", bicycle_id, rev_version, rev_id), grid,
+    return await eigen_response(request.app.state.eigen_cache, ("bicycle", bicycle_id, rev_version, rev_id), grid,
                           lambda: eigen_doc(parameter_set_from_dict(db.get(BicycleRevision, rev_id).document), grid))

@@ -78,5 +78,5 @@ async def eigenvalues(request: Request, design_id: IdPath, _: Reader, db: Sessio
     # (revision, grid) never changes, so it is served from the cache once computed
     rev_id, rev_version = repo.design_revision_id(db, design_id, version)
     grid = parse_grid(speeds)
-    return eigen_response(request.app.state.eigen_cache, ("design", design_id, rev_version, rev_id), grid,
+    return await eigen_response(request.app.state.eigen_cache, ("design", design_id, rev_version, rev_id), grid,
                           lambda: eigen_doc(reference_system(db.get(DesignRevision, rev_id)), grid))

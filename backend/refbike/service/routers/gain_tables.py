@@ -11,9 +11,10 @@ from sqlalchemy import select
 
 from refbike.service.design_loading import solve_revision
 from refbike.service.gain_table_store import c_header, csv_text, gain_table_for_design, gain_table_hash
+from refbike.service.filenames import content_disposition
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import GainTableFromDesignIn, GainTableIn, GainTableOut, IdPath
+from refbike.service.schemas import DEVICE_MAX_ROWS, GainTableFromDesignIn, GainTableIn, GainTableOut, IdPath
 from refbike.service.serializers import gain_table_out
 from refbike.store import repositories as repo
 from refbike.store.models import StoredGainTable
@@ -69,6 +70,9 @@ def create_table_from_design(body: GainTableFromDesignIn, user: DesignerUser, db
         numbers = gain_table_for_design(design, body.v_min, body.v_max, body.tolerance)
     except ValueError as exc:
         raise Problem(422, "Invalid request", str(exc), "tolerance") from None
+    if len(numbers.speeds) > DEVICE_MAX_ROWS:
+        raise Problem(422, "Gain table too long", f"the table needs {len(numbers.speeds)} speeds for this tolerance; the device "
+                      f"holds {DEVICE_MAX_ROWS}: loosen the tolerance or narrow v_min-v_max", "tolerance")
     note = (f"computed from design {body.design_id} v{rev.version}: weave within {numbers.weave_error_bound:.2%} of the exact "
             f"gains over {body.v_min:g}-{body.v_max:g} m/s")
     return _store(db, response, user.id, body.name, numbers.speeds, numbers.F_total, numbers.G,
@@ -122,5 +126,5 @@ def download(table_id: IdPath, fmt: Literal["csv", "json", "h"], _: Reader, db: 
         media = "application/json"
     else:
         body, media = c_header(row.name, row.content_hash, row.speeds, row.F_total, row.G), "text/x-c"
-    return Response(body, media_type=media, headers={"Content-Disposition": f'attachment; filename="{stem}.{fmt}"',
+    return Response(body, media_type=media, headers={"Content-Disposition": content_disposition(f"{stem}.{fmt}"),
                                                      "ETag": f'"{row.content_hash}"'})

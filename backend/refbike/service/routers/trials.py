@@ -9,6 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from sqlalchemy import select
 
+from refbike.service.filenames import clean_filename, content_disposition
 from refbike.service.deps import Reader, SessionDep, SettingsDep, TrialsUser
 from refbike.service.job_params import AnalysisParams
 from refbike.service.job_queue import submit_job
@@ -45,7 +46,7 @@ async def upload_trial(
         raise Problem(413, "Payload too large", f"trial files are limited to {settings.max_upload_bytes} bytes", "file")
     if not content:
         raise Problem(422, "Recording refused", "the file is empty", "file")
-    filename = (file.filename or "upload.log").replace("\\", "/").rsplit("/", 1)[-1][:500]
+    filename = clean_filename(file.filename)
     row = await run_in_threadpool(store_trial, db, content, filename, user.id, kind=kind, controller=controller,
                                   speed_mps=speed_mps, frequency_hz=frequency_hz)  # parsing takes seconds: off the loop
     return trial_out(row)
@@ -84,7 +85,7 @@ def history(trial_id: IdPath, _: Reader, db: SessionDep) -> list[dict]:
 def get_content(trial_id: IdPath, _: Reader, db: SessionDep) -> Response:
     row = load_trial(db, trial_id)
     return Response(row.content, media_type="application/octet-stream",
-                    headers={"Content-Disposition": f'attachment; filename="{row.filename}"', "ETag": f'"{row.sha256}"',
+                    headers={"Content-Disposition": content_disposition(row.filename), "ETag": f'"{row.sha256}"',
                              "X-Content-SHA256": row.sha256})
 
 

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select
 
 from refbike.service import auth
 from refbike.service.deps import AdminUser, SessionDep, SettingsDep
 from refbike.service.problems import Problem
 from refbike.service.schemas import UserIn, UserOut, UserPatch, IdPath
 from refbike.service.serializers import user_out
-from refbike.store.models import ApiToken, AuditEvent, AuthSession, User, utcnow
+from refbike.store.models import AuditEvent, User
 from refbike.store.repositories import NotFound
 
 router = APIRouter(prefix="/users", tags=["users"])
@@ -23,7 +23,7 @@ def list_users(_: AdminUser, db: SessionDep) -> list[dict]:
 
 @router.post("", response_model=UserOut, status_code=201, summary="Create an account")
 def create_user(body: UserIn, admin: AdminUser, db: SessionDep, settings: SettingsDep) -> dict:
-    if db.scalar(select(User.id).where(User.username == body.username)) is not None:
+    if db.scalar(select(User.id).where(func.lower(User.username) == body.username.lower())) is not None:
         raise Problem(409, "Conflict", f"user name {body.username!r} is taken", "username")
     user = auth.create_user(db, settings, body.username, body.password, body.role)
     db.add(AuditEvent(user_id=admin.id, action="user_created", entity="user", entity_id=user.id, detail={"role": body.role}))
@@ -57,10 +57,7 @@ def patch_user(user_id: IdPath, body: UserPatch, admin: AdminUser, db: SessionDe
     if body.password is not None:
         user.password_hash = auth.hash_password(settings, body.password)
     if body.active is False or body.password is not None:
-        now = utcnow()
-        db.execute(update(AuthSession).where(AuthSession.user_id == user.id, AuthSession.revoked_at.is_(None)).values(revoked_at=now))
-        if body.active is False:
-            db.execute(update(ApiToken).where(ApiToken.user_id == user.id, ApiToken.revoked_at.is_(None)).values(revoked_at=now))
+        auth.revoke_credentials(db, user.id)
     db.add(AuditEvent(user_id=admin.id, action="user_changed", entity="user", entity_id=user.id,
                       detail={"old": old, "password_changed": body.password is not None}))
     db.commit()
