@@ -129,6 +129,8 @@ def parse_uncertainty(name: str, raw: Any, value: float) -> tuple[float, float]:
         if not match:
             raise ParameterError(where, f"percentage must look like '20%', got {raw!r}")
         half = abs(value) * float(match.group(1)) / 100.0
+        if not math.isfinite(half):
+            raise ParameterError(where, f"percentage must be a finite number of per cent, got {raw!r}")
         return (half, half)
     if isinstance(raw, (list, tuple)):
         if len(raw) != 2:

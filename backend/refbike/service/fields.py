@@ -20,9 +20,10 @@ Frequency = Annotated[float, Field(gt=0, le=100)]
 
 
 class Strict(BaseModel):
-    """Unknown keys are refused, naming the key."""
+    """Unknown keys are refused, naming the key; numbers must be JSON numbers ("85" is not 85,
+    true is not 1) and finite (NaN and Infinity, which Python's JSON reader accepts, are refused)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
 SolveAtIn = Annotated[float, Field(ge=0, le=100)] | Literal["each_speed", "all_speeds"]

@@ -100,6 +100,14 @@ class Restore(Strict):
     message: str = Field(default="", max_length=2000)
 
 
+class FieldWarningOut(BaseModel):
+    field: str = Field(description="the field, as in problem documents (parameters.mB)")
+    message: str
+
+
+_WARNINGS = Field(default_factory=list, description="merely unusual values (saved anyway), each beside its field")
+
+
 class BicycleRevisionOut(BaseModel):
     bicycle_id: int
     version: int
@@ -108,6 +116,7 @@ class BicycleRevisionOut(BaseModel):
     restored_from: int | None
     created_at: datetime
     created_by: int | None
+    warnings: list[FieldWarningOut] = _WARNINGS
 
 
 class BicycleOut(BaseModel):
@@ -116,6 +125,7 @@ class BicycleOut(BaseModel):
     head_version: int
     created_at: datetime
     current: BicycleRevisionOut | None = None
+    warnings: list[FieldWarningOut] = _WARNINGS
 
 
 # --- designs ------------------------------------------------------------------------------------

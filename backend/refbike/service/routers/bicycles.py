@@ -11,7 +11,7 @@ from sqlalchemy import select
 from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parameter_set_from_dict
 from refbike.service.eigen_docs import eigen_doc
-from refbike.service.parameter_docs import parse_document
+from refbike.service.parameter_docs import parse_bicycle_document
 from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.eigen_cache import eigen_response
@@ -58,11 +58,12 @@ def create_bicycle(body: BicycleIn, user: DesignerUser, db: SessionDep) -> dict:
     if (body.document is None) == (body.benchmark_txt is None):
         raise Problem(422, "Invalid request", "give exactly one of document and benchmark_txt", "document")
     if body.document is not None:
-        _, doc = parse_document(body.document.model_dump())
+        _, doc, warnings = parse_bicycle_document(body.document.model_dump())
     else:
-        doc = parameter_set_from_benchmark_txt(body.benchmark_txt, name=body.name or "imported bicycle").to_dict()
+        txt = parameter_set_from_benchmark_txt(body.benchmark_txt, name=body.name or "imported bicycle").to_dict()
+        _, doc, warnings = parse_bicycle_document(txt)
     rev = repo.add_bicycle(db, doc, user.id, body.message)
-    return bicycle_out(repo.get_bicycle(db, rev.bicycle_id), rev)
+    return {**bicycle_out(repo.get_bicycle(db, rev.bicycle_id), rev), "warnings": warnings}
 
 
 @router.get("/{bicycle_id}", response_model=BicycleOut, summary="A bicycle with its current revision")
@@ -74,10 +75,10 @@ def get_bicycle(bicycle_id: IdPath, _: Reader, db: SessionDep) -> dict:
 @router.put("/{bicycle_id}", response_model=BicycleRevisionOut, summary="Save an edit as a new revision",
             responses=_CONFLICT)
 def save_bicycle(bicycle_id: IdPath, body: RevisionSave, user: DesignerUser, db: SessionDep) -> dict:
-    _, doc = parse_document(body.document.model_dump())
+    _, doc, warnings = parse_bicycle_document(body.document.model_dump())
     with conflicts_as_problems():
         rev = repo.save_bicycle_revision(db, bicycle_id, body.base_version, doc, user.id, body.message)
-    return bicycle_revision_out(rev)
+    return {**bicycle_revision_out(rev), "warnings": warnings}
 
 
 @router.get("/{bicycle_id}/revisions", response_model=list[BicycleRevisionOut], summary="History, oldest first")
