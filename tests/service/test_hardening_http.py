@@ -121,6 +121,7 @@ async def _health_while(app, busy) -> tuple[float, float]:
 
 
 @pytest.mark.slow
+@pytest.mark.own_database  # requests run at once: each needs its own connection
 def test_health_answers_during_a_big_upload_and_a_sweep(env: Env) -> None:
     big = teensy_log(7, rows=150_000)  # ~15 MB: seconds of parsing
     h = env.h("reviewer")
@@ -132,10 +133,12 @@ def test_health_answers_during_a_big_upload_and_a_sweep(env: Env) -> None:
     assert took > 0.5 and worst < 0.5 * took, (worst, took)
     bike = env.client.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=env.h("admin")).json()
 
-    async def sweep(client):
-        return await client.get(f"/api/bicycles/{bike['id']}/eigenvalues", params={"speeds": "0:10:2000"}, headers=h)
+    async def sweeps(client):  # four uncached sweeps of MAX_SPEEDS speeds
+        answers = await asyncio.gather(*(client.get(f"/api/bicycles/{bike['id']}/eigenvalues", headers=h,
+                                                    params={"speeds": f"0:{10 + i}:2000"}) for i in range(4)))
+        return max(answers, key=lambda r: r.status_code)
 
-    worst, took = asyncio.run(_health_while(env.client.app, sweep))
+    worst, took = asyncio.run(_health_while(env.client.app, sweeps))
     assert worst < 0.5 * took, (worst, took)
 
 

@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 from fastapi.responses import Response
-from starlette.concurrency import run_in_threadpool
 
 from refbike.service.encoding import render_json
+from refbike.service.heavy import run_heavy
 from refbike.service.schemas import EigenOut
 
 __all__ = ["EigenCache", "grid_key", "render_json", "eigen_response"]
@@ -107,6 +107,6 @@ async def eigen_response(cache: EigenCache, key: tuple, speeds: np.ndarray,
     body = cache.get(full_key)  # a hit is a dict lookup: answered on the event loop
     if body is None:
         # a sweep is up to MAX_SPEEDS eigenproblems (~1 s): off the event loop, so other requests go on
-        body = await run_in_threadpool(compute)
+        body = await run_heavy(compute)
         cache.put(full_key, body)
     return Response(body, media_type="application/json")

@@ -5,10 +5,10 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, File, Form, Request, UploadFile
-from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from sqlalchemy import select
 
+from refbike.service.heavy import run_heavy
 from refbike.service.filenames import clean_filename, content_disposition
 from refbike.service.deps import Reader, SessionDep, SettingsDep, TrialsUser
 from refbike.service.job_params import AnalysisParams
@@ -47,8 +47,8 @@ async def upload_trial(
     if not content:
         raise Problem(422, "Recording refused", "the file is empty", "file")
     filename = clean_filename(file.filename)
-    row = await run_in_threadpool(store_trial, db, content, filename, user.id, kind=kind, controller=controller,
-                                  speed_mps=speed_mps, frequency_hz=frequency_hz)  # parsing takes seconds: off the loop
+    row = await run_heavy(store_trial, db, content, filename, user.id, kind=kind, controller=controller,
+                          speed_mps=speed_mps, frequency_hz=frequency_hz)  # parsing takes seconds: off the loop
     return trial_out(row)
 
 

@@ -8,10 +8,11 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, StrictInt
+from pydantic import Strict as StrictMode
 
 from refbike.service.deps import Reader, SessionDep, TrialsUser
 from refbike.service.schemas import IdPath, Strict
@@ -22,7 +23,8 @@ router = APIRouter(tags=["trials"])
 
 
 class WindowsIn(Strict):
-    windows: list[tuple[int, int]] | None = Field(
+    # JSON has no tuples: the pairs come as lists (StrictMode(False)), their numbers stay strict
+    windows: list[Annotated[tuple[StrictInt, StrictInt], StrictMode(False)]] | None = Field(
         max_length=MAX_WINDOWS,
         description="[[start, stop], ...] rows (start inclusive, stop exclusive); null: back to the detected windows")
     comment: str = Field(default="", max_length=2000)
