@@ -377,9 +377,9 @@ def run(keep: bool) -> int:
                 with Client(base_url=served.url, timeout=30) as browser:
                     login = browser.post("/api/auth/login", json={"username": "viewer", "password": PASSWORD + "x"})
                     # the cookie is Secure: send it back by hand over this loopback http
-                    browser.cookies.set("refbike_session", login.cookies.get("refbike_session", ""))
-                    made = browser.post("/api/auth/tokens", json={"name": "v"},
-                                        headers={"X-CSRF-Token": login.json().get("csrf_token", "")})
+                    made = browser.post("/api/auth/tokens", json={"name": "v"}, headers={
+                        "X-CSRF-Token": login.json().get("csrf_token", ""),
+                        "Cookie": f"refbike_session={login.cookies.get('refbike_session', '')}"})
                 H["viewer"] = {"Authorization": f"Bearer {made.json().get('token', '')}"}
         c.cookies.clear()
 
@@ -470,14 +470,14 @@ def run(keep: bool) -> int:
             jid = job.get("id")
             deadline, seen = time.monotonic() + 20, "queued"
             while jid and time.monotonic() < deadline and seen == "queued":
-                seen = c.get(f"/api/jobs/{jid}", headers=H["viewer"]).json().get("status", "no answer")
+                seen = c.get(f"/api/jobs/{jid}", headers=H["admin"]).json().get("status", "no answer")
                 time.sleep(0.2)
             items[6].check(seen == "running", f"job {jid} was {seen}, not running, when the server was to be killed")
             served.kill9()
             served.start()
             status, deadline = "running", time.monotonic() + 45
             while jid and time.monotonic() < min(deadline, t_end):
-                status = c.get(f"/api/jobs/{jid}", headers=H["viewer"]).json().get("status", "no answer")
+                status = c.get(f"/api/jobs/{jid}", headers=H["admin"]).json().get("status", "no answer")
                 if status != "running":
                     break
                 time.sleep(1)

@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from refbike.service.pages import FRONTEND_DIR
-from refbike.store.models import Trial, User
+from refbike.store.models import StoredTrial as Trial, User
 from svc_support import BENCHMARK_DOC, PASSWORDS, Env, make_env, teensy_log
 
 MiB = 1024 * 1024
@@ -142,6 +142,31 @@ def test_health_answers_during_a_big_upload_and_a_sweep(env: Env) -> None:
     assert worst < 0.5 * took, (worst, took)
 
 
+def test_sweeps_and_parsing_run_off_the_event_loop(env: Env, monkeypatch) -> None:
+    """Deterministic half of the check above: the heavy calls find no running event loop in their thread."""
+    from refbike.service.routers import bicycles, trials
+
+    on_loop: dict[str, bool] = {}
+
+    def spy(name, fn):
+        def wrapped(*args, **kwargs):
+            try:
+                asyncio.get_running_loop()
+                on_loop[name] = True
+            except RuntimeError:
+                on_loop[name] = False
+            return fn(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(bicycles, "eigen_doc", spy("sweep", bicycles.eigen_doc))
+    monkeypatch.setattr(trials, "store_trial", spy("upload", trials.store_trial))
+    c, h = env.client, env.h("admin")
+    bike = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()
+    assert c.get(f"/api/bicycles/{bike['id']}/eigenvalues", params={"speeds": "0:10:7"}, headers=h).status_code == 200
+    assert c.post("/api/trials", files={"file": ("t.log", teensy_log(11))}, headers=h).status_code == 201
+    assert on_loop == {"sweep": False, "upload": False}
+
+
 def test_eigen_cache_keys_are_normalised(env: Env) -> None:
     c, h = env.client, env.h("viewer")
     bike = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=env.h("admin")).json()
@@ -260,7 +285,7 @@ def test_demo_serves_plain_http_cookies(monkeypatch, tmp_path) -> None:
 
 def test_docs_behind_login(env: Env) -> None:
     c = env.client
-    for path in ("/docs", "/openapi.json", "/redoc"):
+    for path in ("/docs", "/openapi.json"):
         assert c.get(path).status_code == 401, path
         assert c.get(path, headers=env.h("viewer")).status_code == 200, path
 

@@ -26,9 +26,13 @@ _HEADERS = {"x-content-type-options": "nosniff", "x-frame-options": "DENY", "ref
             "cross-origin-opener-policy": "same-origin"}
 
 
+_DOCS_PATHS = frozenset({"/docs", "/redoc", "/openapi.json"})
+
+
 def _is_docs(path: str, app: FastAPI) -> bool:
+    """The documentation pages and the schema (their static assets, ``/docs-assets``, are public)."""
     named = {p for p in (app.docs_url, app.redoc_url, app.openapi_url, app.swagger_ui_oauth2_redirect_url) if p}
-    return path in named or path.startswith("/docs/")
+    return path in _DOCS_PATHS or path in named or path.startswith("/docs/")
 
 
 class SecurityHeaders:
