@@ -277,7 +277,7 @@ def test_demo_serves_plain_http_cookies(monkeypatch, tmp_path) -> None:
         monkeypatch.setenv(name, "placeholder")
         monkeypatch.delenv(name)
     monkeypatch.setattr("refbike.service.server.serve", lambda *a, **k: seen.setdefault("env", os.environ.get("REFBIKE_COOKIE_SECURE")))
-    monkeypatch.setattr(serve, "start_extra_processes", lambda *a: [])
+    monkeypatch.setattr(serve, "start_extra_processes", lambda *a: ([], "socket://127.0.0.1:5760"))
     args = argparse.Namespace(data_dir=str(tmp_path), demo=True, no_migrate=False, host="127.0.0.1", port=0, workers=1)
     serve.run(args)
     assert seen["env"] == "false"
