@@ -138,3 +138,18 @@ def test_names_stored_before_cleaning_still_download(env: Env) -> None:
         db.commit()
     d = c.get(f"/api/trials/{tid}/content", headers=h)
     assert d.status_code == 200 and "\n" not in d.headers["content-disposition"]
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+def test_reachability_probe_refuses_a_stored_bad_url(env: Env, tmp_path, legacy: bool) -> None:
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"precious")
+    c, h = env.client, env.h("admin")
+    dev = c.post("/api/devices", json={"name": "r", "serial_url": "/dev/ttyACM0", "notes": "legacy-csv" if legacy else ""},
+                 headers=h).json()
+    with env.sessions()() as db:
+        db.get(Device, dev["id"]).serial_url = f"spy://loop://?file={victim}"
+        db.commit()
+    r = c.get(f"/api/devices/{dev['id']}/reachability", headers=h)
+    assert r.status_code == 200 and r.json()["reachable"] is False and "not allowed" in r.json()["detail"], r.text
+    assert victim.read_bytes() == b"precious"

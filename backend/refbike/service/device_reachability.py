@@ -12,6 +12,7 @@ import serial
 from device_bridge.errors import BridgeError
 from device_bridge.push import connect
 from device_bridge.transport import SerialTransport
+from device_bridge.url_policy import open_serial
 from refbike.store.models import Device
 
 __all__ = ["probe_device", "is_legacy_csv"]
@@ -43,9 +44,9 @@ def probe_device(url: str, legacy_csv: bool) -> dict[str, Any]:
     now = datetime.now(timezone.utc)
     if legacy_csv:
         try:
-            with serial.serial_for_url(url, baudrate=115200, timeout=_LEGACY_WAIT_S) as port:
+            with open_serial(url, baudrate=115200, timeout=_LEGACY_WAIT_S) as port:  # the URL allow-list applies
                 data = port.read(256)
-        except (serial.SerialException, OSError, ValueError) as exc:
+        except (BridgeError, serial.SerialException, OSError, ValueError) as exc:
             return {"reachable": False, "detail": _first_line(exc), "firmware": None, "checked_at": now}
         ok = b"\n" in data
         return {"reachable": ok, "firmware": None, "checked_at": now,
