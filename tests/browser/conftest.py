@@ -60,7 +60,7 @@ def server(tmp_path_factory) -> Server:
     tmp = tmp_path_factory.mktemp("refbike-ui")
     port = _free_port()
     log = tmp / "server.log"
-    env = {**os.environ, "REFBIKE_DATA_DIR": str(tmp / "data")}
+    env = {**os.environ, "REFBIKE_DATA_DIR": str(tmp / "data"), "REFBIKE_DEVICE_ALLOW_LOOP": "true"}  # the tests register loop:// devices
     env.pop("DATABASE_URL", None)
     exe = Path(sys.executable).parent / "refbike"
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "refbike.cli"]
