@@ -25,7 +25,7 @@ export async function render(root, query, { go }) {
   const dl = h("div", { class: "row" });
   root.append(h("h1", {}, "Review: theory against the trials"),
     h("div", { class: "row" }, field("Design (plant and matching)", sel), field("Bode speed (m/s)", bodeSpeed), dl), status,
-    h("div", { class: "panel" }, h("h2", {}, "Weave eigenvalue against speed"), eig),
+    h("div", { class: "panel" }, h("h2", {}, "Eigenvalues against speed: the weave with the trials, and the loops' capsize and castor"), eig),
     h("div", { class: "grid2" }, h("div", { class: "panel" }, h("h2", {}, "Steer torque → lean rate"), lean), h("div", { class: "panel" }, h("h2", {}, "Steer torque → fork angle"), fork)));
 
   const [theory, markers, runs] = await Promise.all([
