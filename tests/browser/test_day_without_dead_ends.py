@@ -320,12 +320,16 @@ def test_first_user_from_upload_to_a_printable_diagnosis(page, server):
     wait_ready(page, "diagnosis")
     assert page.locator(f"#diag-trial-{bad}").is_checked() and page.locator(f"#diag-why-{bad}").count() == 0
     page.locator("#diag-design").select_option(str(server.ids["design"]))
+    # 7: every status the page shows while the job runs, kept for the checks below
+    page.evaluate("""() => { window.__statuses = []; const el = document.getElementById('diag-status');
+        new MutationObserver(() => window.__statuses.push(el.textContent)).observe(el, { childList: true, characterData: true, subtree: true }); }""")
     page.get_by_role("button", name="Diagnose").click()
-    # 7: the stage in words with the time so far and an estimate of the time left
-    page.wait_for_function("() => / so far/.test(document.getElementById('diag-status').textContent)", timeout=60_000)
-    page.wait_for_function("() => /left\\)/.test(document.getElementById('diag-status').textContent)", timeout=120_000)
-    assert not SNAKE.search(page.locator("#diag-status").inner_text())
-    page.wait_for_function("() => document.getElementById('diag-cmp-sigma')?.data?.length > 0", timeout=300_000)
+    page.wait_for_function("() => /[?&]run=\\d+/.test(location.hash)", timeout=300_000)
+    page.wait_for_function("() => document.getElementById('diag-cmp-sigma')?.data?.length > 0", timeout=60_000)
+    statuses = page.evaluate("() => window.__statuses")
+    # the stage in words with the time so far and an estimate of the time left, never an identifier
+    assert any(" so far" in t and "left)" in t for t in statuses), statuses[-5:]
+    assert not [t for t in statuses if SNAKE.search(t)], [t for t in statuses if SNAKE.search(t)][:3]
     run_id = int(page.evaluate("() => new URLSearchParams(location.hash.split('?')[1]).get('run')"))
     run = page.request.get(f"/api/diagnosis-runs/{run_id}").json()
     assert {bad, *(trials[f]["id"] for f in FIRST_DAY)} <= set(run["trial_ids"])

@@ -43,7 +43,9 @@ def test_diagnosis_shows_trials_against_nominal_and_best(page, server):
     for f in FILES + SINES:
         page.locator(f"#diag-trial-{trials[f]}").check()
     page.get_by_role("button", name="Diagnose").click()
-    page.wait_for_function("() => document.getElementById('diag-cmp-sigma')?.data?.length > 0", timeout=180_000)
+    # the page goes to the new run when it is done (an earlier run's report may be showing meanwhile)
+    page.wait_for_function("() => /[?&]run=\\d+/.test(location.hash)", timeout=300_000)
+    page.wait_for_function("() => document.getElementById('diag-cmp-sigma')?.data?.length > 0", timeout=60_000)
     shot(page, "14-diagnosis-report")
 
     run_id = int(page.evaluate("() => new URLSearchParams(location.hash.split('?')[1]).get('run')"))
