@@ -71,7 +71,9 @@ class DaskRunner:
         try:
             while pending:
                 try:
-                    done, pending = wait(pending, timeout=self._poll, return_when="FIRST_COMPLETED")
+                    with self.client.as_current():  # wait() takes the default client: in a job worker running
+                        # a diagnosis beside a study that is the other thread's, on another event loop
+                        done, pending = wait(pending, timeout=self._poll, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = set()
                 done_list = list(done)

@@ -212,7 +212,9 @@ def evaluate_in_batches(
     try:
         while pending:
             try:
-                done, pending = wait(pending, timeout=poll_seconds, return_when="FIRST_COMPLETED")
+                with client.as_current():  # wait() takes the default client: in a job worker running
+                    # a diagnosis beside a study that is the other thread's, on another event loop
+                    done, pending = wait(pending, timeout=poll_seconds, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 done = set()
             if done:
