@@ -182,6 +182,7 @@ def test_trial_windows_readable_zoomable_and_nudged_from_the_keyboard(page, serv
         for (let a = t.parentElement; a; a = a.parentElement) { const o = getComputedStyle(a).overflowY; if (o === 'auto' || o === 'scroll') return false; }
         return true; }""")
     assert page.locator("#trial-windows tbody tr").count() == n
+    assert "null" not in page.locator("#page").inner_text()
     page.locator("#apply-windows").scroll_into_view_if_needed()
     assert page.locator("#apply-windows").is_visible()
 
@@ -287,6 +288,7 @@ def test_first_user_from_upload_to_a_printable_diagnosis(page, server):
     assert "set them on the trial page" in note.inner_text()
     assert page.locator("#upload-percent").inner_text() == "100 %"
     trials = {t["filename"]: t for t in page.request.get("/api/trials").json()}
+    assert "null" not in page.locator("#page").inner_text()
     # 2: every listed trial says where it came from
     assert page.locator("#trial-list tbody tr [data-provenance]").count() == len(trials)
 
@@ -303,6 +305,7 @@ def test_first_user_from_upload_to_a_printable_diagnosis(page, server):
     page.locator(f"#diag-why-{bad} a").click()
     wait_ready(page, "trial")
     page.locator("#meta-unknown").wait_for()
+    assert "null" not in page.locator("#page").inner_text()
     page.locator("#meta-kind").select_option("impulse")
     page.locator("#meta-controller").select_option("mm")
     page.locator("#meta-speed").fill("2")

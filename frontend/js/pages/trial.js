@@ -305,5 +305,5 @@ async function drawMeta(box, trial) {
   history.replaceChildren(events.length ? h("details", {}, h("summary", {}, `History (${events.length})`), h("ul", { class: "plain" }, events.map((ev) => h("li", {},
     `${new Date(ev.at).toLocaleString()}: `, ev.action === "trial_changed"
       ? Object.keys(ev.detail.old || {}).map((k) => h("span", {}, `${WORDS[k] || k} `, h("span", { class: "diff-from" }, show(ev.detail.old[k])), " → ", h("span", { class: "diff-to" }, show(ev.detail.new?.[k])), "; "))
-      : `${ev.action === "trial_archived" ? "archived" : "restored"}${ev.detail.reason ? ` (${ev.detail.reason})` : ""}`)))) : null);
+      : `${ev.action === "trial_archived" ? "archived" : "restored"}${ev.detail.reason ? ` (${ev.detail.reason})` : ""}`)))) : "");
 }

@@ -29,7 +29,7 @@ export async function render(root, query, { go }) {
     const archived = all.filter((t) => t.archived).length;
     const trials = showArchived.checked ? all : all.filter((t) => !t.archived);
     list.replaceChildren(h("h2", {}, "Recordings"),
-      archived ? h("p", {}, h("label", { class: "check" }, showArchived, ` show the ${archived} archived trial${archived > 1 ? "s" : ""}`)) : null,
+      archived ? h("p", {}, h("label", { class: "check" }, showArchived, ` show the ${archived} archived trial${archived > 1 ? "s" : ""}`)) : "",
       trials.length ? h("div", { class: "scroll" }, table([
       { label: "Id", key: "id", num: true },
       { label: "File", render: (t) => h("span", {}, h("a", { href: `#/trial?id=${t.id}` }, t.filename), t.archived ? h("span", { class: "badge warn" }, " archived") : null) },
