@@ -254,7 +254,9 @@ def run(keep: bool) -> int:
     H = {r: {"Authorization": f"Bearer {t}"} for r, t in tokens.items()}
     c = Client(base_url=served.url, timeout=30)
     try:
-        bike = c.post("/api/bicycles", json={"document": {"name": "probe", "parameters": BENCHMARK}}, headers=H["admin"]).json()
+        # uncertainties, so that a match_sensitivity job (item 6) has work to do
+        bike = c.post("/api/bicycles", json={"document": {"name": "probe", "parameters": BENCHMARK, "uncertainty": {
+            "mB": "10%", "IBxx": "10%", "xB": "10%", "c": "10%"}}}, headers=H["admin"]).json()
         trial_a = c.post("/api/trials", files={"file": ("a.log", teensy_log(300, 1))}, headers=H["admin"]).json()
         trial_b = c.post("/api/trials", files={"file": ("b.log", teensy_log(300, 2))}, headers=H["admin"]).json()
         temp_before = served.temp_files()

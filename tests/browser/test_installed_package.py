@@ -35,7 +35,8 @@ def installed(tmp_path_factory) -> Installed:
     subprocess.run(pip + ["install", "--no-deps", "--target", str(site), str(wheel)], check=True, capture_output=True,
                    timeout=300)
     env = {k: v for k, v in os.environ.items() if k != "DATABASE_URL"}
-    env.update(PYTHONPATH=str(site), REFBIKE_DATA_DIR=str(tmp / "data"))
+    # /docs is behind the login unless docs_public: this test looks at it anonymously
+    env.update(PYTHONPATH=str(site), REFBIKE_DATA_DIR=str(tmp / "data"), REFBIKE_DOCS_PUBLIC="true")
     port = _free_port()
     log = tmp / "server.log"
     with open(log, "wb") as out:  # from a folder outside the checkout, so nothing is found beside it
