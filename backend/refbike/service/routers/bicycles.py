@@ -11,7 +11,7 @@ from sqlalchemy import select
 from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parameter_set_from_dict
 from refbike.service.eigen_docs import eigen_doc
-from refbike.service.parameter_docs import parse_bicycle_document
+from refbike.service.parameter_docs import parse_bicycle_document, parse_document
 from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.eigen_cache import eigen_response
