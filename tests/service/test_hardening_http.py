@@ -130,7 +130,7 @@ def test_health_answers_during_a_big_upload_and_a_sweep(env: Env) -> None:
         return await client.post("/api/trials", files={"file": ("big.log", big)}, headers=h)
 
     worst, took = asyncio.run(_health_while(env.client.app, upload))
-    assert took > 0.5 and worst < 0.5 * took, (worst, took)
+    assert took > 0.2 and worst < 0.5 * took, (worst, took)  # (pyarrow parses 15 MB in well under a second)
     bike = env.client.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=env.h("admin")).json()
 
     async def sweeps(client):  # four uncached sweeps of MAX_SPEEDS speeds
