@@ -109,8 +109,8 @@ def _recording_started(env: Env, job_id: int, timeout: float = 60) -> dict:
     raise AssertionError(f"recording {job_id} did not start: {job}")
 
 
-def _partial_files(job_id: int) -> list[str]:
-    return glob.glob(f"{tempfile.gettempdir()}/{temp_prefix(job_id)}*")
+def _partial_files(env: Env, job_id: int) -> list[str]:
+    return glob.glob(f"{tempfile.gettempdir()}/{temp_prefix(job_id, env.sessions())}*")
 
 
 @pytest.mark.own_database  # the worker processes must see the queued jobs
@@ -123,7 +123,7 @@ def test_a_killed_worker_s_jobs_are_failed_or_cancelled_and_free_the_device(env:
     first = c.post(f"/api/devices/{dev}/recordings", json=body, headers=h).json()["id"]
     with worker_process(env, **lease) as w1:
         _recording_started(env, first)
-        assert _partial_files(first), "the recording writes its partial file in a temporary folder"
+        assert _partial_files(env, first), "the recording writes its partial file in a temporary folder"
         os.kill(w1.pid, signal.SIGKILL)
         w1.wait(10)
     assert c.post(f"/api/devices/{dev}/recordings", json=body, headers=h).status_code == 409  # the lease still holds
@@ -131,7 +131,7 @@ def test_a_killed_worker_s_jobs_are_failed_or_cancelled_and_free_the_device(env:
     with worker_process(env, **lease) as w2:  # a new worker releases the dead one's job at start-up
         failed = poll_job(env, first, {"failed", "succeeded", "cancelled"}, timeout=60)
         assert failed["status"] == "failed" and "worker stopped" in failed["message"]
-        assert not _partial_files(first)
+        assert not _partial_files(env, first)
         second = c.post(f"/api/devices/{dev}/recordings", json=body, headers=h)
         assert second.status_code == 202, second.text  # the device is free
         _recording_started(env, second.json()["id"])
@@ -140,5 +140,5 @@ def test_a_killed_worker_s_jobs_are_failed_or_cancelled_and_free_the_device(env:
     time.sleep(2.0)  # past the lease, no worker alive: the service itself releases it on cancel
     r = c.post(f"/api/jobs/{second.json()['id']}/cancel", headers=h)
     assert r.status_code == 200 and r.json()["status"] == "cancelled"
-    assert not _partial_files(second.json()["id"])
+    assert not _partial_files(env, second.json()["id"])
     assert c.post(f"/api/devices/{dev}/recordings", json=body, headers=h).status_code == 202

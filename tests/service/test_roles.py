@@ -44,6 +44,15 @@ def _fresh_recording(env: Env, w: dict[str, Any], role: str) -> int:
     return env.client.post(f"/api/devices/{w['device']}/recordings", json=_RECORDING, headers=env.h(maker)).json()["id"]
 
 
+def _fresh_trial(env: Env, archived: bool) -> int:
+    """A trial of its own for each role's archive (or restore) call: each call changes the trial's state."""
+    r = env.client.post("/api/trials", files={"file": ("x.log", teensy_log(next(_counter) + 1))}, headers=env.h("admin"))
+    trial = r.json()["id"]
+    if archived:
+        env.client.post(f"/api/trials/{trial}/archive", json={"reason": "setup"}, headers=env.h("admin"))
+    return trial
+
+
 def _own_token(env: Env, w: dict[str, Any], role: str) -> int:
     return env.client.post("/api/auth/tokens", json={"name": "x"}, headers=env.h(role)).json()["id"]
 
@@ -94,6 +103,7 @@ ROUTES: list[tuple[str, str, set[str], Req | None]] = [
     ("POST", "/api/devices/{device_id}/pushes", DESIGN, lambda e, w, r: {"json": {
         "gain_table_id": w["design_table"], "confirm_device": w["device_name"], "confirm_table_hash": w["design_table_hash"]}}),
     ("GET", "/api/devices/{device_id}/pushes", ALL, None),
+    ("GET", "/api/devices/{device_id}/reachability", ALL, None),
     ("GET", "/api/pushes", ALL, None),
     ("GET", "/api/pushes/{push_id}", ALL, None),
     ("POST", "/api/devices/{device_id}/recordings", RECORD, lambda e, w, r: {"json": _RECORDING}),
@@ -103,8 +113,8 @@ ROUTES: list[tuple[str, str, set[str], Req | None]] = [
     ("POST", "/api/trials", TRIALS, lambda e, w, r: {"files": {"file": ("x.log", teensy_log(next(_counter) + 1))}}),
     ("GET", "/api/trials/{trial_id}", ALL, None),
     ("PATCH", "/api/trials/{trial_id}", TRIALS, lambda e, w, r: {"json": {"notes": r}}),
-    ("POST", "/api/trials/{trial_id}/archive", TRIALS, lambda e, w, r: {"json": {"reason": r}}),
-    ("POST", "/api/trials/{trial_id}/restore", TRIALS, lambda e, w, r: {"json": {"reason": r}}),
+    ("POST", "/api/trials/{trial_id}/archive", TRIALS, lambda e, w, r: {"json": {"reason": r}, "path": {"trial_id": _fresh_trial(e, False)}}),
+    ("POST", "/api/trials/{trial_id}/restore", TRIALS, lambda e, w, r: {"json": {"reason": r}, "path": {"trial_id": _fresh_trial(e, True)}}),
     ("GET", "/api/trials/{trial_id}/history", ALL, None),
     ("GET", "/api/trials/{trial_id}/content", ALL, None),
     ("POST", "/api/trials/{trial_id}/reviews", TRIALS, lambda e, w, r: {"json": {"status": "accepted", "comment": r}}),

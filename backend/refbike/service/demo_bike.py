@@ -40,6 +40,35 @@ def _drain(stream) -> None:
         pass
 
 
+class _PortTaken(DemoBikeError):
+    """The requested port was bound by someone else before the bike could take it."""
+
+
+def _launch(port: int, timeout_s: float, preexec_fn) -> tuple[subprocess.Popen, str]:
+    """Start the bike on ``port`` (0: any free one) and return it with its "listening" line."""
+    proc = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=preexec_fn)
+    assert proc.stdout is not None and proc.stderr is not None
+    deadline = time.monotonic() + timeout_s
+    line = ""
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while not line.startswith(_READY):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not sel.select(remaining):
+                proc.kill()
+                raise DemoBikeError(f"the demo's simulated bike did not start within {timeout_s:g} s")
+            line = proc.stdout.readline()
+            if not line:  # it exited
+                err = proc.stderr.read().strip().splitlines()
+                proc.wait()
+                last = err[-1] if err else "no message"
+                if port and f"[Errno {errno.EADDRINUSE}]" in last:
+                    raise _PortTaken(last)
+                raise DemoBikeError(f"the demo's simulated bike exited ({proc.returncode}): {last}")
+    return proc, line
+
+
 def start_simulated_bike(preferred_port: int = PREFERRED_PORT, timeout_s: float = 60.0,
                          preexec_fn=None) -> tuple[subprocess.Popen, str, bool]:
     """Start ``python -m device_bridge.simbike`` on 127.0.0.1 and wait until it listens.
@@ -67,25 +96,11 @@ def start_simulated_bike(preferred_port: int = PREFERRED_PORT, timeout_s: float 
         When the bike exits or stays silent.
     """
     moved = not _port_free(preferred_port)
-    port = 0 if moved else preferred_port
-    proc = subprocess.Popen([sys.executable, "-m", "device_bridge.simbike", "--listen", f"socket://127.0.0.1:{port}"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=preexec_fn)
-    assert proc.stdout is not None and proc.stderr is not None
-    deadline = time.monotonic() + timeout_s
-    line = ""
-    with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
-        while not line.startswith(_READY):
-            remaining = deadline - time.monotonic()
-            if remaining <= 0 or not sel.select(remaining):
-                proc.kill()
-                raise DemoBikeError(f"the demo's simulated bike did not start within {timeout_s:g} s")
-            line = proc.stdout.readline()
-            if not line:  # it exited
-                err = proc.stderr.read().strip().splitlines()
-                proc.wait()
-                raise DemoBikeError(f"the demo's simulated bike exited ({proc.returncode}): "
-                                    f"{err[-1] if err else 'no message'}")
+    try:
+        proc, line = _launch(0 if moved else preferred_port, timeout_s, preexec_fn)
+    except _PortTaken:  # another process bound it between the check and the bike's own bind
+        moved = True
+        proc, line = _launch(0, timeout_s, preexec_fn)
     for stream in (proc.stdout, proc.stderr):
         threading.Thread(target=_drain, args=(stream,), daemon=True, name="simbike-output").start()
     return proc, line[len(_READY):].strip(), moved

@@ -12,6 +12,7 @@ kinds that exist are :data:`JOB_KIND_NAMES`; the code that runs each is the regi
 from __future__ import annotations
 
 import glob
+import hashlib
 import shutil
 import tempfile
 import threading
@@ -20,7 +21,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 from sqlalchemy import or_, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from refbike.service.errors import Conflict, Invalid, NotFound
 from refbike.service.job_params import JOB_PARAMS
@@ -82,14 +83,20 @@ def get_job(db: Session, job_id: int) -> Job:
     return row
 
 
-def temp_prefix(job_id: int) -> str:
-    """The prefix of every temporary folder a job makes (so a lost job's files can be found)."""
-    return f"refbike-job-{job_id}-"
+def temp_prefix(job_id: int, source: Session | sessionmaker[Session]) -> str:
+    """The prefix of every temporary folder a job makes, so a lost job's files can be found.
+
+    It names the database as well as the job: services on other databases (a second lab instance,
+    parallel test workers) have their own job 1, whose files must not be taken for this one's.
+    """
+    bind = source.get_bind() if isinstance(source, Session) else source.kw["bind"]
+    url = bind.engine.url.render_as_string(hide_password=True)
+    return f"refbike-job-{hashlib.sha256(url.encode()).hexdigest()[:10]}-{job_id}-"
 
 
-def remove_temp_files(job_id: int) -> None:
-    """Remove the temporary folders a job left (a worker killed mid-run cannot)."""
-    for path in glob.glob(f"{tempfile.gettempdir()}/{temp_prefix(job_id)}*"):
+def remove_temp_files(job_id: int, db: Session) -> None:
+    """Remove the temporary folders a job of ``db``'s database left (a worker killed mid-run cannot)."""
+    for path in glob.glob(f"{tempfile.gettempdir()}/{temp_prefix(job_id, db)}*"):
         shutil.rmtree(path, ignore_errors=True)
 
 
@@ -115,7 +122,7 @@ def _release(db: Session, job: Job, now: datetime, status: str, message: str) ->
                    .values(outcome="unconfirmed", finished_at=now,
                            detail="the worker stopped during the push; the device may or may not have activated the table"))
     db.commit()
-    remove_temp_files(job.id)
+    remove_temp_files(job.id, db)
     return True
 
 

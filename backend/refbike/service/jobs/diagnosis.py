@@ -30,7 +30,7 @@ def run(ctx: JobContext) -> Any:
     rev_id = ctx.params.get("design_revision_id")
     if rev_id is None:
         raise JobFailed("a diagnosis needs the design the trials were run with", "design_id")
-    with tempfile.TemporaryDirectory(prefix=temp_prefix(ctx.job_id)) as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix(ctx.job_id, ctx.sessions)) as tmp:
         folder = Path(tmp)
         trials = []
         with ctx.sessions() as db:

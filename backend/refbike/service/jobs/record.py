@@ -153,7 +153,7 @@ def run(ctx: JobContext) -> dict[str, Any]:
     filename = trial_file_name(kind, controller, speed, frequency)
     notes: list[str] = []
     stopped_by = "duration"
-    with tempfile.TemporaryDirectory(prefix=temp_prefix(ctx.job_id)) as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix(ctx.job_id, ctx.sessions)) as tmp:
         path = Path(tmp) / filename
         link = None
         recorder: Any = None
