@@ -213,7 +213,11 @@ def _grow(runner: FitRunner, setting: Setting, obs: Observations, best: FitResul
     others = [c for c in comps if c.effect != "parameter_error"]
     params = [c for c in comps if c.effect == "parameter_error"]
     grown: list[FitResult] = []
+    rounds = max(MAX_COMPONENTS - len(best.hypothesis.components), 1)
     while len(best.hypothesis.components) < MAX_COMPONENTS:
+        # each possible round its own share of 0.75-0.85, so progress moves while the model grows
+        k = len(grown)
+        span = (0.75 + 0.1 * k / rounds, 0.75 + 0.1 * (k + 1) / rounds)
         # every other effect, and the parameter errors that look best given the current model
         labels = {c.label for c in best.hypothesis.components}
         effects = {c.effect for c in best.hypothesis.components if c.effect != "parameter_error"}
@@ -224,7 +228,7 @@ def _grow(runner: FitRunner, setting: Setting, obs: Observations, best: FitResul
         tasks = [(Hypothesis(best.hypothesis.components + (c,)), bias, use_speed, np.concatenate([best.x, c.start]), 12)
                  for c in extra]
         trial = _by_bic(runner.map(_fit_task, tasks, [f"trying {best.hypothesis.label} + {c.label}" for c in extra],
-                                   (0.8, 0.8)))
+                                   span))
         if not trial or trial[0].bic > best.bic - SIGNIFICANT_BIC:
             break
         cand = fit_l4l(setting, obs, trial[0].hypothesis, bias, use_speed, start=trial[0].x)
