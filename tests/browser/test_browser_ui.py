@@ -71,6 +71,17 @@ def test_login_edit_parameter_history_and_diff(page, server):
     assert "invalid" in page.locator("#param-mB").get_attribute("class")
     assert _api(page, f"/api/bicycles/{bike}")["head_version"] == after["version"]
 
+    # an unusual value is saved, and the save's warning stays beside its field (issue 16, item 3)
+    page.reload()
+    wait_ready(page, "bicycle")
+    page.get_by_label("c", exact=True).fill("0.35")
+    page.get_by_label("Message").fill("trail with a long fork")
+    page.get_by_role("button", name="Save as new revision").click()
+    page.locator("h1 .badge", has_text=f"version {after['version'] + 1}").wait_for()
+    note = page.locator('#check-c [data-saved="parameters.c"]')
+    note.wait_for()
+    assert "trails are usually" in note.inner_text() and "warned" in page.locator("#param-c").get_attribute("class")
+
 
 def _trace(pg, div, **meta):
     """The first trace of plot ``div`` whose ``meta`` has these items, as {x, y}."""

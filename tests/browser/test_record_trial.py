@@ -26,10 +26,10 @@ def test_record_a_trial_from_the_page(page, server):
         wait_ready(page, "trials")
         page.select_option("#rec-device", label=f"{name} ({url})")
         page.fill("#rec-speed", "4")
-        page.fill("#rec-duration", "")  # until stopped
+        page.fill("#rec-duration", "")  # until stopped; after the first push (3.5 s) and its decay, so the review plots get a value
         page.click("#rec-start")
         page.wait_for_function("() => /recording: [0-9.]+ s/.test(document.getElementById('rec-status').textContent)"
-                               " && parseFloat(document.getElementById('rec-status').textContent.split(': ')[1]) >= 2", timeout=30000)
+                               " && parseFloat(document.getElementById('rec-status').textContent.split(': ')[1]) >= 7.5", timeout=40000)
         page.click("#rec-stop")
         link = page.locator("#rec-trial-link")
         link.wait_for(timeout=30000)
@@ -44,3 +44,21 @@ def test_record_a_trial_from_the_page(page, server):
         link.click()
         wait_ready(page, "trial")
         page.locator('h1 + p [data-provenance="simulated"]').wait_for()
+
+        # the review plots mark the simulated bike's values apart (own symbol, legend entry, hover) and can hide them
+        page.goto(f"/#/review?design={server.ids['design']}")
+        wait_ready(page, "review")
+        sim = page.evaluate("""() => ['review-eig', 'review-bode-lean'].flatMap((d) => document.getElementById(d).data
+            .filter((t) => t.meta && t.meta.measured).map((t) => ({ div: d, name: t.name, sim: t.meta.simulated, ids: t.meta.trial_ids,
+              symbol: [].concat(t.marker.symbol), hover: t.hovertemplate })))""")
+        mine = [t for t in sim if tid in t["ids"]]
+        assert mine, f"trial {tid} has no values on the review plots: {page.request.get('/api/plots/review').json()['skipped']}"
+        assert all(t["sim"] is True and t["name"].startswith("simulated bike") and "simulated" in t["hover"] for t in mine)
+        assert all(not (set(s["symbol"]) & {"circle-open", "x-thin-open"}) for s in mine)
+        assert not any(tid in t["ids"] for t in sim if not t["sim"])
+        box = page.locator("#review-show-simulated")
+        assert box.is_checked()
+        box.uncheck()
+        page.wait_for_function(f"""() => ['review-eig', 'review-bode-lean'].every((d) => document.getElementById(d).data
+            .every((t) => !(t.meta && t.meta.trial_ids && t.meta.trial_ids.includes({tid}))))""")
+        shot(page, "review-simulated-hidden")

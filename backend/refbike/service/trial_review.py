@@ -105,7 +105,10 @@ def review_markers(db: Session, trial_ids: Sequence[int] | None, method: str) ->
         except ValueError as exc:
             skipped.append({"trial_id": trial.id, "filename": trial.filename, "reason": str(exc)})
             continue
-        base = {"trial_id": trial.id, "filename": trial.filename, "controller": trial.controller, "speed_mps": trial.speed_mps}
+        # recorded from the simulated bike (the recording job notes it): the pages mark these apart from real trials
+        simulated = ((trial.meta or {}).get("recording") or {}).get("simulated") is True
+        base = {"trial_id": trial.id, "filename": trial.filename, "controller": trial.controller, "speed_mps": trial.speed_mps,
+                "simulated": simulated}
         for e in doc.get("weave", []):
             weave.append({**base, "sigma": e["sigma"], "omega": e["omega"], "window": e["window"], "accepted": e.get("accepted", True)})
         for e in doc.get("bode", []):

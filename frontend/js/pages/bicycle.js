@@ -16,7 +16,8 @@ export async function render(root, query) {
   const eigDl = h("div", { class: "row" });
   root.append(heading, h("div", { class: "grid2 wide-left" }, h("div", {}, editor), h("div", {}, h("div", { class: "panel" }, h("h2", {}, "Eigenvalues (open loop)"), eig, eigDl), history)));
 
-  function drawEditor() {
+  // savedWarnings: the last save's warnings ({field, message}: unusual values it kept), shown beside their fields
+  function drawEditor(savedWarnings = []) {
     const doc = bike.current.document;
     heading.replaceChildren(`${bike.name} `, h("span", { class: "badge" }, `version ${bike.head_version}`));
     const unc = doc.uncertainty || {};
@@ -70,16 +71,19 @@ export async function render(root, query) {
         if (target) { target.note.append(h("span", { class: "bad" }, err.message)); target.v.classList.add("invalid"); }
       }
       for (const w of warnings) {
-        for (const name of w.parameters) {
+        const saved = !w.parameters;  // a save's warning names one field, a live check's its parameters
+        for (const name of saved ? [String(w.field || "").replace(/^(parameters|uncertainty)\./, "")] : w.parameters) {
           const i = inputs[name];
           if (!i) continue;
           i.v.classList.add(w.impossible ? "invalid" : "warned");
-          i.note.append(h("span", { class: w.impossible ? "bad" : "warn", dataset: { constraint: w.constraint } }, `${w.impossible ? "impossible" : "check"}: ${w.message}`));
+          i.note.append(h("span", { class: w.impossible ? "bad" : "warn", dataset: saved ? { saved: w.field } : { constraint: w.constraint } },
+            `${w.impossible ? "impossible" : saved ? "saved, but check" : "check"}: ${w.message}`));
         }
       }
       editor.dataset.impossible = String(warnings.filter((w) => w.impossible).length);
     }
     editor.dataset.impossible = "0";
+    if (savedWarnings.length) showChecks(savedWarnings, null);
     editor.onsubmit = async (e) => {
       e.preventDefault();
       msg.replaceChildren();
@@ -93,10 +97,11 @@ export async function render(root, query) {
       let next;
       try { next = collect(doc, inputs, nameIn.value); } catch (err) { msg.append(errorBox(err)); err.input?.classList.add("invalid"); err.input?.focus(); return; }
       try {
-        await api(`/bicycles/${id}`, { method: "PUT", body: { base_version: bike.head_version, document: next, message: message.value } });
+        const saved = await api(`/bicycles/${id}`, { method: "PUT", body: { base_version: bike.head_version, document: next, message: message.value } });
         bike = await api(`/bicycles/${id}`);
-        toast(`Saved version ${bike.head_version}`);
-        drawEditor(); drawHistory(); drawEigen();
+        const warned = saved.warnings || [];
+        toast(`Saved version ${bike.head_version}${warned.length ? ` with ${warned.length} warning${warned.length > 1 ? "s" : ""} (beside the fields)` : ""}`);
+        drawEditor(warned); drawHistory(); drawEigen();
       } catch (err) {
         if (err instanceof ApiError && err.status === 409) {
           msg.append(errorBox(`${err.message}\nSomeone saved version ${err.problem.current?.version ?? "?"} meanwhile. Reload to see it; your edits are still in the table.`));

@@ -42,6 +42,17 @@ export async function render(root, query, { go }) {
   theorySel.value = query.theory && sampled.length ? query.theory : "continuous";
   theorySel.addEventListener("change", () => drawEig());
   dl.before(field("Theory shown", theorySel));
+  // trials recorded from the simulated bike are marked apart (own symbol and legend entry), and can be hidden
+  const nSim = new Set([...markers.weave, ...markers.bode].filter((m) => m.simulated).map((m) => m.trial_id)).size;
+  const showSim = h("input", { type: "checkbox", id: "review-show-simulated", checked: true, disabled: !nSim });
+  showSim.addEventListener("change", async () => { await drawEig(); await drawBode(); });
+  dl.before(h("label", { class: "check", title: "trials recorded from the simulated bike, not on the real one" }, showSim,
+    ` show trials from the simulated bike (${nSim ? `${nSim} trial${nSim > 1 ? "s" : ""}, marked \u25c7` : "none"})`));
+  // the trials' marker traces of one controller: the real ones, then (when shown) the simulated bike's apart
+  function trialGroups(pts) {
+    const real = pts.filter((m) => !m.simulated), sim = pts.filter((m) => m.simulated);
+    return [[real, false], ...(sim.length && showSim.checked ? [[sim, true]] : [])];
+  }
   root.querySelector("#review-note")?.remove();
   status.after(theoryNote("review-note"));
   const hl = highlight ? [...markers.weave, ...markers.bode].filter((m) => m.trial_id === highlight) : [];
@@ -85,12 +96,15 @@ export async function render(root, query, { go }) {
     }
   }
   for (const [ctl, [key, color, label]] of Object.entries(CTL)) {
-    const pts = markers.weave.filter((m) => m.controller === ctl);
+    for (const [pts, sim] of trialGroups(markers.weave.filter((m) => m.controller === ctl))) {
     for (const [part, axis, k] of [["real", "y", "sigma"], ["imag", "y2", "omega"]]) {
-      traces.push({ x: pts.map((m) => m.speed_mps), y: pts.map((m) => m[k]), yaxis: axis, mode: "markers", name: `trials, ${label}`, legendgroup: `m-${key}`, showlegend: part === "real",
-        marker: { color, size: 8, symbol: pts.map((m) => (m.accepted ? "circle-open" : "x-thin-open")), line: { width: 2 } }, customdata: pts.map((m) => [m.filename, m.window[0], m.window[1], m.trial_id]),
-        meta: { measured: key, part, trial_ids: pts.map((m) => m.trial_id) },
-        hovertemplate: `%{customdata[0]}<br>rows %{customdata[1]}–%{customdata[2]}<br>v %{x:.2f} m/s<br>${part === "real" ? "σ" : "ω"} %{y:.3f}<extra>trial %{customdata[3]}</extra>` });
+      traces.push({ x: pts.map((m) => m.speed_mps), y: pts.map((m) => m[k]), yaxis: axis, mode: "markers", name: sim ? `simulated bike, ${label}` : `trials, ${label}`,
+        legendgroup: sim ? `sim-${key}` : `m-${key}`, showlegend: part === "real",
+        marker: { color, size: sim ? 9 : 8, symbol: pts.map((m) => (m.accepted ? (sim ? "diamond-open" : "circle-open") : (sim ? "y-down-open" : "x-thin-open"))), line: { width: 2 } },
+        customdata: pts.map((m) => [m.filename, m.window[0], m.window[1], m.trial_id]),
+        meta: { measured: key, part, simulated: sim, trial_ids: pts.map((m) => m.trial_id) },
+        hovertemplate: `${sim ? "simulated bike: " : ""}%{customdata[0]}<br>rows %{customdata[1]}–%{customdata[2]}<br>v %{x:.2f} m/s<br>${part === "real" ? "σ" : "ω"} %{y:.3f}<extra>trial %{customdata[3]}${sim ? " (simulated)" : ""}</extra>` });
+    }
     }
   }
   const hw = hl.filter((m) => "sigma" in m);
@@ -113,21 +127,26 @@ export async function render(root, query, { go }) {
 
   // --- Bode
   const B = theory.bode;
+  async function drawBode() {
   for (const [div, key, label] of [[lean, "lean_rate_db", "lean rate"], [fork, "fork_angle_db", "fork angle"]]) {
     const tr = [["off", "theory, matching off", COLORS.off], ["on", "theory, matching on", COLORS.on]].map(([k, name, color]) => ({
       x: B.frequencies_hz, y: B[k][key], mode: "lines", name, line: { color, width: 2 }, meta: { theory: k, output: key },
       hovertemplate: `${name}<br>%{x:.2f} Hz<br>%{y:.2f} dB<extra></extra>` }));
     for (const [ctl, [k, color, name]] of Object.entries(CTL)) {
-      const pts = markers.bode.filter((m) => m.controller === ctl && Math.abs((m.speed_mps ?? B.speed) - B.speed) < 0.26);
-      tr.push({ x: pts.map((m) => m.frequency_hz), y: pts.map((m) => m[key]), mode: "markers", name: `trials, ${name}`, marker: { color, size: 8, symbol: "circle-open", line: { width: 2 } },
-        customdata: pts.map((m) => [m.filename, m.trial_id]), meta: { measured: k, output: key, trial_ids: pts.map((m) => m.trial_id) },
-        hovertemplate: `%{customdata[0]}<br>%{x:.3f} Hz<br>%{y:.2f} dB<extra>trial %{customdata[1]}</extra>` });
+      for (const [pts, sim] of trialGroups(markers.bode.filter((m) => m.controller === ctl && Math.abs((m.speed_mps ?? B.speed) - B.speed) < 0.26))) {
+        tr.push({ x: pts.map((m) => m.frequency_hz), y: pts.map((m) => m[key]), mode: "markers", name: sim ? `simulated bike, ${name}` : `trials, ${name}`,
+          marker: { color, size: sim ? 9 : 8, symbol: sim ? "diamond-open" : "circle-open", line: { width: 2 } },
+          customdata: pts.map((m) => [m.filename, m.trial_id]), meta: { measured: k, output: key, simulated: sim, trial_ids: pts.map((m) => m.trial_id) },
+          hovertemplate: `${sim ? "simulated bike: " : ""}%{customdata[0]}<br>%{x:.3f} Hz<br>%{y:.2f} dB<extra>trial %{customdata[1]}${sim ? " (simulated)" : ""}</extra>` });
+      }
     }
     const hb = hl.filter((m) => key in m);
     if (hb.length) tr.push({ x: hb.map((m) => m.frequency_hz), y: hb.map((m) => m[key]), mode: "markers", name: `trial ${highlight}`, marker: { color: COLORS.measured, size: 13, symbol: "star" }, meta: { highlight, output: key } });
     await plot(div, tr, { height: 420, xaxis: { title: { text: "frequency (Hz)" }, type: "log" }, yaxis: { title: { text: `|${label} / steer torque| (dB)` } },
       title: { text: `at ${fmt(B.speed)} m/s`, font: { size: 13 } } });
   }
+  }
+  await drawBode();
 
   dl.replaceChildren(
     h("button", { type: "button", class: "secondary", id: "download-theory", onclick: () => {
