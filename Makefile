@@ -40,9 +40,7 @@ services:
 
 # ruff (configured in pyproject.toml) on the files that are clean so far; the rest of the tree
 # joins as it is cleaned (`$(BIN)/ruff check .` shows what remains)
-LINT_PATHS ?= tests/conftest.py tests/browser/conftest.py tests/device_bridge/conftest.py tests/diagnosis/conftest.py \
-	tests/service/conftest.py tests/trials/conftest.py tests/service/svc_support.py tests/service/test_svc_support.py \
-	backend/refbike/diagnosis/__init__.py
+LINT_PATHS ?= .
 
 lint: $(STAMP)
 	$(BIN)/ruff check $(LINT_PATHS)

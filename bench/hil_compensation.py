@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from device_bridge.messages import Ack, ControllerMode, PerturbationKind, Perturb, SimSetSpeed
+from device_bridge.messages import Ack, ControllerMode, Perturb, PerturbationKind, SimSetSpeed
 from device_bridge.push import push_table, set_controller
 from device_bridge.simbike.bicycle import default_plant_path
 from device_bridge.simbike.testing import running_simbike

@@ -316,7 +316,6 @@ def run(keep: bool) -> int:
         status, sent = raw_request(served.port, f"POST /api/trials HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; "
                                                 f"boundary=b\r\nContent-Length: {300 * MiB}\r\n\r\n")
         items[4].check(status == 413, f"anonymous declared 300 MiB upload -> {status}")
-        t0 = time.monotonic()
         status, sent = raw_request(served.port, "POST /api/trials HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; "
                                                 "boundary=b\r\nTransfer-Encoding: chunked\r\n\r\n",
                                    chunked(300 * MiB, b'--b\r\nContent-Disposition: form-data; name="file"; filename="x"\r\n\r\n'))

@@ -63,7 +63,7 @@ __all__ = [
 
 
 
-class PushOutcome(str, Enum):
+class PushOutcome(str, Enum):  # noqa: UP042 - keeps str() as today's job results show it
     """How a push ended."""
 
     ACTIVATED = "activated"  # the device confirmed it runs the new table
@@ -338,7 +338,7 @@ def push_table(
         raise ValueError(f"window must be >= 1, got {window}")
     if not 1 <= chunk_size <= CHUNK_DATA_MAX:
         raise ValueError(f"chunk_size must be 1..{CHUNK_DATA_MAX}, got {chunk_size}")
-    started_at = _dt.datetime.now(_dt.timezone.utc).isoformat()
+    started_at = _dt.datetime.now(_dt.UTC).isoformat()
     t0 = time.monotonic()
     retries0, reconnects0 = transport.stats.retries, transport.stats.reconnects
     boots0 = len(transport.stats.boot_notices)

@@ -21,7 +21,6 @@ import serial
 
 from device_bridge.errors import DeviceNack, LinkLost, LinkTimeout, MessageError
 from device_bridge.framing import Frame, FrameDecoder
-from device_bridge.url_policy import UrlPolicy, open_serial
 from device_bridge.messages import (
     BootNotice,
     Message,
@@ -30,6 +29,7 @@ from device_bridge.messages import (
     decode_message,
     encode_message,
 )
+from device_bridge.url_policy import UrlPolicy, open_serial
 
 __all__ = ["LinkStatistics", "SerialTransport", "wire_time"]
 

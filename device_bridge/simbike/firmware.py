@@ -11,6 +11,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from device_bridge.errors import MessageError
 from device_bridge.framing import Frame, FrameDecoder, encode_frame
 from device_bridge.messages import (
     CHUNK_DATA_MAX,
@@ -25,8 +26,8 @@ from device_bridge.messages import (
     MessageType,
     Nack,
     NackCode,
-    PerturbationKind,
     Perturb,
+    PerturbationKind,
     Rollback,
     SetController,
     SimInjectFault,
@@ -43,9 +44,8 @@ from device_bridge.messages import (
     encode_message,
     unpack_body,
 )
-from device_bridge.errors import MessageError
 from device_bridge.simbike.bicycle import SimulatedBicycle
-from device_bridge.simbike.table_store import StoreRefusal, StoredTable, TableStore
+from device_bridge.simbike.table_store import StoredTable, StoreRefusal, TableStore
 from device_bridge.table import MAX_ROWS, SUPPORTED_SCHEMA_IDS
 
 __all__ = ["FIRMWARE_VERSION", "Flash", "SimulatedFirmware"]

@@ -10,7 +10,6 @@ import math
 import re
 
 import pytest
-
 from conftest import THESIS_DATA, login, shot, wait_ready
 
 pytestmark = pytest.mark.browser

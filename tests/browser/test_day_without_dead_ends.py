@@ -8,7 +8,6 @@ import io
 import re
 
 import pytest
-
 from conftest import THESIS_DATA, login, wait_ready
 from layout import shots_at_widths
 

@@ -6,7 +6,6 @@ The plotted points and lines must be the report's numbers (read from the plotly 
 from __future__ import annotations
 
 import pytest
-
 from conftest import THESIS_DATA, login, shot
 
 pytestmark = pytest.mark.browser

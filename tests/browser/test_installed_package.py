@@ -13,7 +13,6 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-
 from conftest import PROJECT_ROOT, _free_port
 
 pytestmark = pytest.mark.slow

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import pytest
-
 from conftest import login, shot, wait_ready
+
 from device_bridge.simbike.testing import running_simbike
 
 pytestmark = pytest.mark.browser

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from conftest import login, shot, wait_ready
 
 pytestmark = pytest.mark.browser

@@ -4,7 +4,6 @@ after a reload). Pixel coordinates come from the plot's own x axis; waits are on
 from __future__ import annotations
 
 import pytest
-
 from conftest import THESIS_DATA, login, shot, wait_ready
 
 pytestmark = pytest.mark.browser

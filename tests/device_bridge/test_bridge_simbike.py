@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from device_bridge.messages import ControllerMode, PerturbationKind, Perturb, Ack, SimSetSpeed
+from device_bridge.messages import Ack, ControllerMode, Perturb, PerturbationKind, SimSetSpeed
 from device_bridge.push import push_table, read_status, set_controller
 from device_bridge.simbike import BikeServer, SilGains, SimulatedBicycle, SimulatedFirmware, default_plant_path
 from device_bridge.table import DeviceImage

@@ -70,7 +70,7 @@ def test_spy_url_never_writes_at_open(tmp_path, monkeypatch) -> None:
     victim = tmp_path / "victim.db"
     victim.write_bytes(b"precious")
     monkeypatch.delenv("REFBIKE_DEVICE_ALLOW_LOOP", raising=False)
-    for url in (f"spy://loop://?file={victim}", f"loop://?logging=debug", f"{victim}"):
+    for url in (f"spy://loop://?file={victim}", "loop://?logging=debug", f"{victim}"):
         with pytest.raises(DeviceUrlRefused):
             SerialTransport(url, baudrate=None).open()
         recorder = CsvStreamRecorder(url)

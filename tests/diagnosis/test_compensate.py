@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refbike.diagnosis.compensate import (COULOMB_FRACTION, DiagnosedModel, design_compensation, diagnosed_model,
-                                          tanh_describing_damping)
+from refbike.diagnosis.compensate import COULOMB_FRACTION, DiagnosedModel, design_compensation, diagnosed_model, tanh_describing_damping
 from refbike.diagnosis.effects import make_effect
 from refbike.diagnosis.safety_models import check_compensated
 from refbike.dynamics.compensation import Compensation

@@ -7,8 +7,15 @@ import pytest
 
 from refbike.diagnosis.discrete import discrete_bode, discrete_weave, sampled_loop
 from refbike.diagnosis.discrete_stack import sampled_loops, stacked_bode, stacked_weaves
-from refbike.diagnosis.effects import (ControlDelay, ForkEncoderScale, MotorTorqueGain, ParameterErrorEffect,
-                                       SpeedSensorCalibration, SteerViscousFriction, TireLateralSlip)
+from refbike.diagnosis.effects import (
+    ControlDelay,
+    ForkEncoderScale,
+    MotorTorqueGain,
+    ParameterErrorEffect,
+    SpeedSensorCalibration,
+    SteerViscousFriction,
+    TireLateralSlip,
+)
 from refbike.diagnosis.perturbation import perturbation
 
 SPEEDS = [1.5, 2.5, 4.0, 4.0, 5.0]

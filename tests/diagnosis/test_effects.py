@@ -5,12 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refbike.dynamics.closed_loop import ClosedLoop, frequency_response
 from refbike.diagnosis.effects import (
-    EFFECT_TYPES, ForkEncoderScale, MotorTorqueGain, ParameterErrorEffect, SpeedSensorCalibration,
-    SteerViscousFriction, TireLateralSlip, make_effect,
+    EFFECT_TYPES,
+    ForkEncoderScale,
+    MotorTorqueGain,
+    ParameterErrorEffect,
+    SpeedSensorCalibration,
+    SteerViscousFriction,
+    TireLateralSlip,
+    make_effect,
 )
 from refbike.diagnosis.perturbation import EffectLoop, Perturbation, perturbation
+from refbike.dynamics.closed_loop import ClosedLoop, frequency_response
 
 VOCABULARY = {
     "steer_viscous_friction": {"c": 0.2}, "steer_coulomb_friction": {"tau": 0.15}, "motor_torque_gain": {"k": 0.9},

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from refbike.diagnosis.effects import SteerViscousFriction, TireLateralSlip
-from refbike.diagnosis.perturbation import perturbation
 from refbike.diagnosis.observations import collect_observations, wrap_deg
+from refbike.diagnosis.perturbation import perturbation
 from refbike.diagnosis.predict import Model, estimator_bias, predict
 from refbike.diagnosis.report import setting_from_experiment
 from refbike.diagnosis.simulate import QUIET

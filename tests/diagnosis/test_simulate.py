@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from refbike.dynamics.closed_loop import frequency_response
 from refbike.diagnosis.effects import ControlDelay, ForkEncoderScale, SteerCoulombFriction
 from refbike.diagnosis.perturbation import EffectLoop, Perturbation, perturbation
 from refbike.diagnosis.simulate import QUIET, format_teensy_log, impulse_trial, sine_trial, write_teensy_log
+from refbike.dynamics.closed_loop import frequency_response
+from refbike.dynamics.whipple import state_space
 from refbike.trials.frequency_response import sine_fit_response
 from refbike.trials.recording import TEENSY_COLUMNS
 from refbike.trials.teensy_log import read_teensy_log
 from refbike.trials.weave_fit import fit_weave
-from refbike.dynamics.whipple import state_space
 
 RATE = 100.0
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from refbike.diagnosis.effects import EFFECT_TYPES, ForkEncoderScale, ParameterErrorEffect
 from refbike.diagnosis.synthetic import BLIND_EFFECTS, generate_experiment, random_effect

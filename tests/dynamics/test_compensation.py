@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from refbike.dynamics.compensation import IDENTITY, Compensation, CompensationError, CompensatedController, firmware_command
+from refbike.dynamics.compensation import IDENTITY, CompensatedController, Compensation, CompensationError, firmware_command
 from refbike.dynamics.gain_table import GainSchedule, TableController
 
 SPEEDS = np.array([1.0, 2.0, 4.0])

@@ -5,7 +5,7 @@ from __future__ import annotations
 from sqlalchemy import func, select
 
 from refbike.store.models import User
-from svc_support import PASSWORDS, Env, make_env
+from svc_support import PASSWORDS, Env
 
 
 def test_no_default_credentials(migrated_url: str) -> None:

@@ -14,9 +14,11 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
 
 from refbike.service.pages import FRONTEND_DIR
-from refbike.store.models import StoredTrial as Trial, User
+from refbike.store.models import StoredTrial as Trial
+from refbike.store.models import User
 from svc_support import BENCHMARK_DOC, PASSWORDS, Env, make_env, teensy_log
 
 MiB = 1024 * 1024
@@ -248,7 +250,7 @@ def test_usernames_unique_whatever_their_case(env: Env) -> None:
         assert r.status_code == 409 and r.json()["field"] == "username"
     with env.sessions()() as db:  # the database refuses it too (a second writer, the CLI)
         db.add(User(username="ADMIN", password_hash="x", role="viewer", active=True))
-        with pytest.raises(Exception):
+        with pytest.raises(IntegrityError):
             db.commit()
         db.rollback()
         assert db.scalar(select(func.count()).select_from(User)) == 4

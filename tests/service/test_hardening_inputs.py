@@ -9,7 +9,8 @@ import pytest
 from sqlalchemy import func, select
 
 from refbike.service.jobs import run_one
-from refbike.store.models import Device, Push, StoredTrial as Trial
+from refbike.store.models import Device, Push
+from refbike.store.models import StoredTrial as Trial
 from svc_support import PASSWORDS, Env, confirmed_push, make_env, teensy_log
 
 BAD_URLS = ["spy:///tmp/x?file=/tmp/victim", "hwgrep://.*", "alt:///dev/ttyS0?class=PosixPollSerial", "/etc/passwd",

@@ -7,7 +7,6 @@ import threading
 import time
 
 import pytest
-
 from pydantic import BaseModel, ConfigDict
 
 from refbike.service import job_queue

@@ -14,7 +14,7 @@ import pytest
 
 from refbike.service.demo_data import THESIS_PLANT
 from refbike.service.jobs import run_one
-from svc_support import confirmed_push, BENCHMARK_DOC, Env, teensy_log
+from svc_support import BENCHMARK_DOC, Env, confirmed_push, teensy_log
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-thesis-2024"
 

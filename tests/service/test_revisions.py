@@ -69,7 +69,10 @@ def test_two_concurrent_writers_one_409_no_update_lost(env: Env) -> None:
 
             ta = threading.Thread(target=write, args=("a", a, 60.0 + k))
             tb = threading.Thread(target=write, args=("b", b, 100.0 + k))
-            ta.start(); tb.start(); ta.join(); tb.join()
+            for t in (ta, tb):
+                t.start()
+            for t in (ta, tb):
+                t.join()
             codes = sorted(r.status_code for r in results.values())
             assert codes == [200, 409], [r.text for r in results.values()]
             winner = next(r for r in results.values() if r.status_code == 200).json()

@@ -7,7 +7,8 @@ test fails ``test_every_route_is_in_the_table``.
 from __future__ import annotations
 
 import itertools
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import pytest
 

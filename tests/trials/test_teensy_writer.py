@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 
 from refbike.trials.filenames import metadata_from_filename, trial_file_name
-from refbike.trials.recording import Recording, TrialMetadata, TEENSY_COLUMNS
+from refbike.trials.recording import TEENSY_COLUMNS, Recording, TrialMetadata
 from refbike.trials.teensy_log import parse_teensy_row, read_teensy_log
-from refbike.trials.teensy_writer import (TEENSY_HEADER, TeensyLogWriter, format_teensy_log, format_teensy_row,
-                                          write_teensy_log)
+from refbike.trials.teensy_writer import TEENSY_HEADER, TeensyLogWriter, format_teensy_log, format_teensy_row, write_teensy_log
 
 RECORDINGS = Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-thesis-2024"
 

@@ -13,7 +13,8 @@ import importlib
 import json
 import math
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 __all__ = ["main", "build_parser", "CliError"]
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from refbike.cli import _args
 from refbike.dynamics.feasibility import DEFAULT_PLANAR_TOLERANCE, check_feasibility, nearest_feasible
-from refbike.dynamics.matching import SPEED_CONDITIONS, RESIDUAL_SPEEDS, solve_reference
+from refbike.dynamics.matching import RESIDUAL_SPEEDS, SPEED_CONDITIONS, solve_reference
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -10,9 +10,10 @@ scores the result: whether the top-ranked model names the effect and how far its
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

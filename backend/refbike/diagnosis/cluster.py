@@ -12,7 +12,8 @@ is a pure function of its arguments.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from .observations import Observations
 from .predict import Setting

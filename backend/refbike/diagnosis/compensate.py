@@ -38,15 +38,16 @@ with a compensation block (contract section 5) in four steps:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from refbike.dynamics.closed_loop import frequency_response, reference_loop
-from refbike.dynamics.compensation import Compensation, CompensatedController
+from refbike.dynamics.compensation import CompensatedController, Compensation
 from refbike.dynamics.controllers import ModelMatching
 from refbike.dynamics.gain_table import GainSchedule, TableController
 from refbike.dynamics.matching import solve_reference

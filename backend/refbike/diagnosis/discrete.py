@@ -20,8 +20,8 @@ sampled signals measures.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,6 +29,7 @@ from scipy.signal import lfilter, ss2tf
 
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
+
 from .effects import MOTOR_SCOPES
 from .perturbation import Perturbation, plant_state_space
 

@@ -12,8 +12,8 @@ loops for a list of conditions of one controller as stacked arrays (the same equ
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray

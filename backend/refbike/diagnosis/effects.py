@@ -13,9 +13,10 @@ How each effect acts on the loop: :mod:`refbike.diagnosis.perturbation`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
 
 from refbike.dynamics.parameters import ParameterSet
 

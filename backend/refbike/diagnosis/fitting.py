@@ -11,8 +11,9 @@ Jacobian, the robust chi-square and BIC = chi2 + k ln n.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,8 +23,8 @@ from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.parameters import REQUIRED_NAMES, ParameterSet
 
 from .effects import EFFECT_TYPES, MOTOR_SCOPES, Effect, ParameterErrorEffect, make_effect
-from .perturbation import perturbation
 from .observations import Observations
+from .perturbation import perturbation
 from .predict import Model, Prediction, Setting, error_measures, phase_residuals, predict
 
 __all__ = ["Component", "Hypothesis", "FitResult", "single_components", "fit_hypothesis", "residuals", "LOSS_SCALE"]
@@ -67,14 +68,14 @@ class Component:
         return make_effect(self.effect, dict(zip(self.keys, map(float, values))), scope=self.scope)
 
     @classmethod
-    def of(cls, effect: type[Effect], scope: str = "all") -> "Component":
+    def of(cls, effect: type[Effect], scope: str = "all") -> Component:
         """The component of an effect class, with its start and bounds."""
         keys = tuple(effect.BOUNDS)
         return cls(effect.name, keys, tuple(effect.START[k] for k in keys), tuple(effect.BOUNDS[k][0] for k in keys),
                    tuple(effect.BOUNDS[k][1] for k in keys), scope=scope)
 
     @classmethod
-    def parameter_error(cls, nominal: ParameterSet, name: str) -> "Component":
+    def parameter_error(cls, nominal: ParameterSet, name: str) -> Component:
         """The component of an error in parameter ``name`` of the nominal plant."""
         lo, hi = ParameterErrorEffect.bounds_for(nominal, name)
         return cls("parameter_error", (name,), (ParameterErrorEffect.start_for(nominal, name),), (lo,), (hi,))

@@ -11,7 +11,8 @@ predict that band's gains (``each_frequency_band``). The refits are independent 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray

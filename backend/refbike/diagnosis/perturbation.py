@@ -29,9 +29,10 @@ sampled loop and the simulator; its first four states are always ``[phi, delta, 
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,8 +42,18 @@ from refbike.dynamics.parameters import ParameterSet
 from refbike.dynamics.tyres import LateralMatrices, lateral_matrices, slip_state_space
 from refbike.dynamics.whipple import BenchmarkMatrices, benchmark_matrices, state_space
 
-from .effects import (ControlDelay, Effect, ForkEncoderScale, LeanRateGyroScale, MotorTorqueGain, ParameterErrorEffect,
-                      SpeedSensorCalibration, SteerCoulombFriction, SteerViscousFriction, TireLateralSlip)
+from .effects import (
+    ControlDelay,
+    Effect,
+    ForkEncoderScale,
+    LeanRateGyroScale,
+    MotorTorqueGain,
+    ParameterErrorEffect,
+    SpeedSensorCalibration,
+    SteerCoulombFriction,
+    SteerViscousFriction,
+    TireLateralSlip,
+)
 
 __all__ = ["Perturbation", "perturbation", "plant_state_space", "plant_state_spaces", "EffectLoop"]
 
@@ -137,7 +148,7 @@ def perturbation(effects: Sequence[Effect]) -> Perturbation:
     return Perturbation(plant_changes=MappingProxyType(changes), tyre=tyre, **out)
 
 
-_MATRICES: "OrderedDict[tuple[int, tuple[tuple[str, float], ...]], tuple[ParameterSet, BenchmarkMatrices, list[LateralMatrices], dict[Any, Any]]]" = OrderedDict()
+_MATRICES: OrderedDict[tuple[int, tuple[tuple[str, float], ...]], tuple[ParameterSet, BenchmarkMatrices, list[LateralMatrices], dict[Any, Any]]] = OrderedDict()
 
 
 def _true_matrices(nominal: ParameterSet, p: Perturbation) -> tuple[BenchmarkMatrices, Callable[[], LateralMatrices], dict[Any, Any]]:

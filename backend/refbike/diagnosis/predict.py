@@ -11,8 +11,9 @@ keeps a fit cheap and still like for like.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,8 +26,8 @@ from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
 from .discrete_stack import sampled_loops, stacked_bode, stacked_weaves
-from .perturbation import EffectLoop, Perturbation
 from .observations import Observations, wrap_deg
+from .perturbation import EffectLoop, Perturbation
 
 __all__ = ["CachedController", "Setting", "Model", "Prediction", "predict", "estimator_bias", "error_measures",
            "phase_residuals"]

@@ -10,7 +10,8 @@ the fit block and the measured-versus-predicted comparison the diagnosis page dr
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 

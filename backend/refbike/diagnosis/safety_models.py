@@ -10,7 +10,8 @@ while the compensation's tanh slope is kept: the conservative linearisation.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray

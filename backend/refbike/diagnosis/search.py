@@ -15,8 +15,9 @@ cluster (:class:`refbike.diagnosis.cluster.DaskRunner`), with the same results.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray

@@ -19,8 +19,8 @@ The push of an impulse trial is a short lean-torque pulse; it is *not* measured 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray

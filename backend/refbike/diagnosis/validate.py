@@ -7,7 +7,8 @@ the contract's ``fit`` block is computed for the nominal model and for that mode
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from refbike.trials.analysis import ExperimentAnalysis
 from refbike.trials.manifest import Experiment

@@ -7,8 +7,9 @@ the true one (``measured_speed``), exactly as on the bike. Its input is ``[T_phi
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import control
 import numpy as np

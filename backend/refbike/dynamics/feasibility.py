@@ -16,8 +16,8 @@ constraints). Constraints:
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import minimize
@@ -29,9 +29,9 @@ from refbike.dynamics.matching import (
     SolveAt,
     SolvedReference,
     condition_values,
+    matching_residual,
     solve_reference,
     speed_condition_values,
-    matching_residual,
 )
 from refbike.dynamics.parameters import ParameterSet
 

@@ -22,8 +22,9 @@ with exact Jacobians from complex-step differentiation of the analytic benchmark
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Mapping, Sequence, Union
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -52,7 +53,7 @@ SPEED_CONDITIONS: tuple[str, ...] = ("M11", "M12", "C1_12", "K0_11", "K_12")
 #: the speed grid over which the contract reports the residual, m/s
 RESIDUAL_SPEEDS: NDArray[np.float64] = np.linspace(0.5, 8.0, 76)
 
-SolveAt = Union[float, Literal["each_speed", "all_speeds"]]
+SolveAt = float | Literal["each_speed", "all_speeds"]
 
 _STEP = 1e-30  # complex-step size
 _TOL = 1e-13  # scaled residual accepted as exact

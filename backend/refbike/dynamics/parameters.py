@@ -20,10 +20,11 @@ import math
 import os
 import re
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 from refbike.dynamics.errors import ParameterError
 
@@ -192,7 +193,7 @@ class ParameterSet:
     def __contains__(self, name: object) -> bool:
         return name in self.values
 
-    def with_values(self, changes: Mapping[str, float], name: str | None = None) -> "ParameterSet":
+    def with_values(self, changes: Mapping[str, float], name: str | None = None) -> ParameterSet:
         """Return a copy with some values replaced (uncertainties are kept).
 
         Parameters

@@ -11,8 +11,9 @@ triangle inequality) are returned as warnings shown beside the field.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 from refbike.dynamics.errors import ParameterError
 from refbike.dynamics.parameters import ParameterSet, parameter_set_from_dict

@@ -20,15 +20,16 @@ wherever the intended loop is.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from refbike.dynamics.closed_loop import ClosedLoop
-from refbike.dynamics.compensation import Compensation, CompensatedController
+from refbike.dynamics.compensation import CompensatedController, Compensation
 from refbike.dynamics.gain_table import GainSchedule, TableController
 from refbike.dynamics.parameters import ParameterSet
 from refbike.dynamics.roots import eigvals

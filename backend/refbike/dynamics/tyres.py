@@ -29,8 +29,9 @@ forces (N, positive to the right). Input ``u = [T_phi, T_delta]`` (N m).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -114,7 +115,7 @@ def lateral_matrices(params: ParameterSet | Mapping[str, Any]) -> LateralMatrice
         (f["mF"], w, -f["rF"], inertia(f["IFxx"], 0.0, f["IFxx"]), True),
     )
     M4 = np.zeros((4, 4))
-    for m, x, z, I, front in bodies:
+    for m, x, z, I, front in bodies:  # noqa: E741 - I is the body's inertia tensor, as in the paper
         J = np.array([1.0, x, -z, (cl * (x - w - c) - sl * z) if front else 0.0])
         W = np.zeros((3, 4))
         W[2, _PSI] = 1.0

@@ -9,8 +9,9 @@ the same code evaluates one bicycle, a speed sweep, or thousands of uncertainty 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray

@@ -19,8 +19,9 @@ solve. A :class:`MatchingProblem` is small and picklable, so it travels to Dask 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray

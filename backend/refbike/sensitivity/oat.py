@@ -16,8 +16,9 @@ The sample matrix is built here and evaluated by :mod:`refbike.sensitivity.runne
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray

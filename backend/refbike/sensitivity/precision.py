@@ -11,7 +11,8 @@ scaling for independent errors of random sign and a statement the Sobol samples 
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray

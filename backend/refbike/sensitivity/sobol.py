@@ -9,8 +9,9 @@ the sample matrix and reads SALib's answer into plain values.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,8 +66,8 @@ def sobol_samples(problem: dict[str, Any], n_base: int, seed: int | None = 0) ->
     -------
     ndarray, shape (N * (d + 2), d)
     """
-    from scipy.stats import qmc
     from SALib.util import scale_samples
+    from scipy.stats import qmc
 
     if n_base < 2 or n_base & (n_base - 1):
         raise ValueError(f"n_base: must be a power of two >= 2, got {n_base}")

@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from refbike.service import auth
+from refbike.service.demo_data import BENCHMARK, THESIS_DESIGN, THESIS_PLANT
 from refbike.service.design_store import solve_design
 from refbike.service.parameter_docs import parse_document
-from refbike.service.demo_data import BENCHMARK, THESIS_DESIGN, THESIS_PLANT
 from refbike.service.settings import Settings
 from refbike.store import repositories as repo
 from refbike.store.models import Bicycle, Design, Device, User

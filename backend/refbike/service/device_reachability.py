@@ -4,7 +4,7 @@ a worker thread (a sync route), never on the event loop."""
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 
 import serial
@@ -41,7 +41,7 @@ def probe_device(url: str, legacy_csv: bool) -> dict[str, Any]:
         ``reachable`` (bool), ``detail`` (what answered, or why nothing did), ``firmware``
         (its version text, protocol devices only) and ``checked_at`` (UTC).
     """
-    now = datetime.now(timezone.utc)
+    now = datetime.now(UTC)
     if legacy_csv:
         try:
             with open_serial(url, baudrate=115200, timeout=_LEGACY_WAIT_S) as port:  # the URL allow-list applies

@@ -2,14 +2,27 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any, Iterator
+from typing import Any
 
 from refbike.service.encoding import plain, shown
 from refbike.service.problems import Problem
 from refbike.store.models import (
-    Analysis, ApiToken, Bicycle, BicycleRevision, Design, DesignRevision, Device, DiagnosisRun, Job, Push, StoredGainTable,
-    StoredTrial, TrialReview, User,
+    Analysis,
+    ApiToken,
+    Bicycle,
+    BicycleRevision,
+    Design,
+    DesignRevision,
+    Device,
+    DiagnosisRun,
+    Job,
+    Push,
+    StoredGainTable,
+    StoredTrial,
+    TrialReview,
+    User,
 )
 from refbike.store.repositories import VersionConflict
 

@@ -10,8 +10,8 @@ the accepted files are those of the exact parser, and the fast path only makes c
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
-from typing import Sequence
 
 import numpy as np
 import pyarrow as pa

@@ -7,15 +7,15 @@ Results are plain dataclasses with ``as_dict()`` giving the contract's JSON shap
 
 from __future__ import annotations
 
-import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from .frequency_response import fft_response, identify_frequency, sine_fit_response
-from .manifest import Experiment, Trial
+from .manifest import Experiment
 from .reader import read_recording
 from .recording import Recording
 from .segmentation import segment_recording

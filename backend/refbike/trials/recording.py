@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -92,7 +93,7 @@ class TrialMetadata:
             if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be a positive number, got {value!r}")
 
-    def merged(self, other: "TrialMetadata | None") -> "TrialMetadata":
+    def merged(self, other: TrialMetadata | None) -> TrialMetadata:
         """Return a copy whose unset fields are filled from ``other``."""
         if other is None:
             return self
@@ -160,7 +161,7 @@ class Recording:
 
     @classmethod
     def from_arrays(cls, sample_rate_hz: float, metadata: TrialMetadata | None = None, name: str = "",
-                    **columns: Any) -> "Recording":
+                    **columns: Any) -> Recording:
         """Build a recording from plain arrays, e.g. a simulated response.
 
         Examples
@@ -199,7 +200,7 @@ class Recording:
             return self.time_s
         return np.arange(self.n_rows, dtype=float) / self.sample_rate_hz
 
-    def with_metadata(self, metadata: TrialMetadata) -> "Recording":
+    def with_metadata(self, metadata: TrialMetadata) -> Recording:
         """Copy with other metadata (arrays are shared, they are read-only)."""
         return replace(self, metadata=metadata)
 
@@ -227,6 +228,6 @@ class RecordingSummary:
     metadata: TrialMetadata = field(default_factory=TrialMetadata)
     name: str = ""
 
-    def with_metadata(self, metadata: TrialMetadata) -> "RecordingSummary":
+    def with_metadata(self, metadata: TrialMetadata) -> RecordingSummary:
         """Copy with other metadata."""
         return replace(self, metadata=metadata)

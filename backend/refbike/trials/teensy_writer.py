@@ -13,8 +13,9 @@ import io
 import math
 import os
 import threading
+from collections.abc import Sequence
 from pathlib import Path
-from typing import IO, Sequence
+from typing import IO
 
 import numpy as np
 from numpy.typing import ArrayLike

@@ -15,8 +15,9 @@ Two estimators, both on plain arrays so simulated and recorded responses are tre
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -92,7 +93,7 @@ class WeaveFit:
         """sigma + i omega, rad/s."""
         return complex(self.sigma, self.omega)
 
-    def require_accepted(self) -> "WeaveFit":
+    def require_accepted(self) -> WeaveFit:
         """Return self, or raise :class:`FitRefused` with the reasons."""
         if not self.accepted:
             raise FitRefused("weave fit refused: " + "; ".join(self.reasons))

@@ -36,7 +36,7 @@ class Window:
     kind: str
     quality: float | None = None
     source: str = "auto"
-    original: "Window | None" = None
+    original: Window | None = None
     note: str = ""
 
     def __post_init__(self) -> None:

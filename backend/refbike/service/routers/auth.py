@@ -8,7 +8,7 @@ from sqlalchemy import select, update
 from refbike.service import auth
 from refbike.service.deps import CurrentUser, SessionDep, SettingsDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import LoginIn, LoginOut, PasswordChange, TokenIn, TokenOut, UserOut, IdPath
+from refbike.service.schemas import IdPath, LoginIn, LoginOut, PasswordChange, TokenIn, TokenOut, UserOut
 from refbike.service.serializers import token_out, user_out
 from refbike.store.models import ApiToken, AuditEvent, AuthSession, User, utcnow
 from refbike.store.repositories import NotFound

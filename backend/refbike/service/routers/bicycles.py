@@ -10,15 +10,25 @@ from sqlalchemy import select
 
 from refbike.dynamics.feasibility import check_feasibility
 from refbike.dynamics.parameters import parameter_set_from_benchmark_txt, parameter_set_from_dict
-from refbike.service.eigen_docs import eigen_doc
-from refbike.service.parameter_docs import parse_bicycle_document, parse_document
-from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.service.deps import DesignerUser, Reader, SessionDep
 from refbike.service.eigen_cache import eigen_response
+from refbike.service.eigen_docs import eigen_doc
+from refbike.service.parameter_docs import parse_bicycle_document, parse_document
 from refbike.service.problems import Problem
-from refbike.service.schemas import (BicycleIn, BicycleOut, BicycleRevisionOut, EigenOut, IdPath, MAX_ID, ParameterSetDoc, Restore,
-                                    RevisionSave, Strict)
+from refbike.service.schemas import (
+    MAX_ID,
+    BicycleIn,
+    BicycleOut,
+    BicycleRevisionOut,
+    EigenOut,
+    IdPath,
+    ParameterSetDoc,
+    Restore,
+    RevisionSave,
+    Strict,
+)
 from refbike.service.serializers import bicycle_out, bicycle_revision_out, conflicts_as_problems
+from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.store import repositories as repo
 from refbike.store.models import Bicycle, BicycleRevision
 

@@ -6,11 +6,11 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 from sqlalchemy import select
 
-from refbike.service.design_store import design_fields, reference_system, restored_fields
-from refbike.service.eigen_docs import eigen_doc
 from refbike.service.deps import DesignerUser, Reader, SessionDep
+from refbike.service.design_store import design_fields, reference_system, restored_fields
 from refbike.service.eigen_cache import eigen_response
-from refbike.service.schemas import DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, Restore, IdPath, MAX_ID
+from refbike.service.eigen_docs import eigen_doc
+from refbike.service.schemas import MAX_ID, DesignIn, DesignOut, DesignRevisionOut, DesignSave, EigenOut, IdPath, Restore
 from refbike.service.serializers import conflicts_as_problems, design_out, design_revision_out
 from refbike.service.speed_grid import SPEEDS_HELP, parse_grid
 from refbike.store import repositories as repo

@@ -6,16 +6,16 @@ from fastapi import APIRouter
 from sqlalchemy import select, update
 
 from refbike.dynamics.errors import MatchingInfeasible
+from refbike.service.deps import PusherUser, Reader, SessionDep, SettingsDep
 from refbike.service.design_loading import solve_revision
 from refbike.service.device_reachability import is_legacy_csv, probe_device
-from refbike.service.errors import Invalid
-from refbike.service.gain_table_store import push_gate
-from refbike.service.deps import PusherUser, Reader, SessionDep, SettingsDep
 from refbike.service.device_urls import check_device_url
 from refbike.service.encoding import plain
+from refbike.service.errors import Invalid
+from refbike.service.gain_table_store import push_gate
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, DeviceReachabilityOut, PushIn, PushOut, IdPath
+from refbike.service.schemas import DeviceIn, DeviceOut, DevicePatch, DeviceReachabilityOut, IdPath, PushIn, PushOut
 from refbike.service.serializers import device_out, push_out, revision_out
 from refbike.store.models import AuditEvent, Device, Job, Push, StoredGainTable
 from refbike.store.repositories import NotFound

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Callable, Literal
+from collections.abc import Callable
+from typing import Literal
 
 from fastapi import APIRouter, Response
 from sqlalchemy import select
 
-from refbike.service.design_loading import solve_revision
-from refbike.service.gain_table_store import c_header, csv_text, gain_table_for_design, gain_table_hash
-from refbike.service.filenames import content_disposition
 from refbike.service.deps import DesignerUser, Reader, SessionDep
+from refbike.service.design_loading import solve_revision
+from refbike.service.filenames import content_disposition
+from refbike.service.gain_table_store import c_header, csv_text, gain_table_for_design, gain_table_hash
 from refbike.service.problems import Problem
 from refbike.service.schemas import DEVICE_MAX_ROWS, GainTableFromDesignIn, GainTableIn, GainTableOut, IdPath
 from refbike.service.serializers import gain_table_out

@@ -8,14 +8,13 @@ from fastapi import APIRouter, File, Form, Request, UploadFile
 from fastapi.responses import Response
 from sqlalchemy import select
 
-from refbike.service.heavy import run_heavy
-from refbike.service.filenames import clean_filename, content_disposition
 from refbike.service.deps import Reader, SessionDep, SettingsDep, TrialsUser
+from refbike.service.filenames import clean_filename, content_disposition
+from refbike.service.heavy import run_heavy
 from refbike.service.job_params import AnalysisParams
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import (AnalysisIn, AnalysisOut, ArchiveIn, IdPath, ReviewIn, ReviewOut, TrialEventOut, TrialOut,
-                                    TrialPatch)
+from refbike.service.schemas import AnalysisIn, AnalysisOut, ArchiveIn, IdPath, ReviewIn, ReviewOut, TrialEventOut, TrialOut, TrialPatch
 from refbike.service.serializers import analysis_out, review_out, trial_out
 from refbike.service.trial_store import archive_trial, edit_trial, store_trial, trial_history
 from refbike.service.trial_store import get_trial as load_trial

@@ -8,7 +8,7 @@ from sqlalchemy import func, select
 from refbike.service import auth
 from refbike.service.deps import AdminUser, SessionDep, SettingsDep
 from refbike.service.problems import Problem
-from refbike.service.schemas import UserIn, UserOut, UserPatch, IdPath
+from refbike.service.schemas import IdPath, UserIn, UserOut, UserPatch
 from refbike.service.serializers import user_out
 from refbike.store.models import AuditEvent, User
 from refbike.store.repositories import NotFound
