@@ -51,3 +51,17 @@ def test_stack_equals_single_loops(thesis_plant, matching, sil_only, case: str, 
             g1, ph1 = discrete_bode(singles[i], [f])
             np.testing.assert_allclose(gain[:, j], g1[:, 0], atol=1e-9)
             np.testing.assert_allclose(phase[:, j], ph1[:, 0], atol=1e-7)
+
+
+def test_one_matrix_exponential_for_single_matrices_and_stacks() -> None:
+    from scipy.linalg import expm
+
+    from refbike.diagnosis.discrete import _expm
+
+    rng = np.random.default_rng(3)
+    stack = rng.normal(scale=0.8, size=(4, 5, 5))
+    stack[2] *= 6.0  # one matrix needs squaring steps the others do not
+    together = _expm(stack)
+    for M, E in zip(stack, together, strict=True):
+        assert np.allclose(_expm(M), expm(M), rtol=1e-12, atol=1e-12)
+        assert np.allclose(E, expm(M), rtol=1e-12, atol=1e-12)

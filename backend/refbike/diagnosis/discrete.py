@@ -38,15 +38,16 @@ __all__ = ["MOTOR_SCOPES", "FORK_RATE_SOURCES", "SampledLoop", "sampled_loop", "
 
 
 def _expm(M: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Matrix exponential of a small matrix by scaling and squaring a Taylor series.
+    """Matrix exponential of a small matrix, or of each of a stack of them (last two axes).
 
     scipy's ``expm`` costs milliseconds per call on 5x5 matrices; the loop matrices here have
-    ``|A T|`` near 1, where 18 Taylor terms after scaling to norm 1/2 are exact to rounding.
+    ``|A T|`` near 1, where 18 Taylor terms after scaling to norm 1/2 are exact to rounding. A stack
+    takes the scaling of its largest matrix (``discrete_stack`` discretises all conditions at once).
     """
-    norm = float(np.max(np.sum(np.abs(M), axis=0)))
+    norm = float(np.max(np.sum(np.abs(M), axis=-2)))
     s = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
     X = M / (2.0**s)
-    term = np.eye(M.shape[0])
+    term = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
     out = term.copy()
     for k in range(1, 18):
         term = term @ X / k

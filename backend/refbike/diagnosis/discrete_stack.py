@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.parameters import ParameterSet
 
-from .discrete import FORK_RATE_SOURCES
+from .discrete import FORK_RATE_SOURCES, _expm
 from .effects import MOTOR_SCOPES
 from .perturbation import Perturbation, plant_state_spaces
 
@@ -48,22 +48,6 @@ class StackedLoops:
     T: float
 
 
-def _expm_stack(M: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Matrix exponentials of a stack of small matrices (scaling and squaring a Taylor series,
-    as :func:`refbike.diagnosis.discrete._expm`, with the largest matrix's scaling for all)."""
-    norm = float(np.max(np.sum(np.abs(M), axis=-2)))
-    s = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
-    X = M / (2.0**s)
-    term = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
-    out = term.copy()
-    for k in range(1, 18):
-        term = term @ X / k
-        out += term
-    for _ in range(s):
-        out = out @ out
-    return out
-
-
 #: memo of stacked plant discretisations (a fit varies the controller side more often than the plant)
 _ZOH: dict[tuple[bytes, bytes, float, float], tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = {}
 
@@ -77,12 +61,12 @@ def _zoh_stack(A: NDArray[np.float64], b: NDArray[np.float64], T: float, f: floa
         aug = np.zeros((k, n + 1, n + 1))
         aug[:, :n, :n] = A
         aug[:, :n, n] = b
-        E_full = _expm_stack(aug * T)
+        E_full = _expm(aug * T)
         if f <= 0:
             hit = (E_full[:, :n, :n], np.zeros((k, n)), E_full[:, :n, n])
         else:
-            E_late = _expm_stack(aug * (f * T))
-            E_rest = _expm_stack(aug * ((1 - f) * T))
+            E_late = _expm(aug * (f * T))
+            E_rest = _expm(aug * ((1 - f) * T))
             hit = (E_full[:, :n, :n], (E_rest[:, :n, :n] @ E_late[:, :n, n:])[..., 0], E_rest[:, :n, n])
         if len(_ZOH) > 2048:
             _ZOH.clear()
