@@ -208,6 +208,16 @@ def test_trial_windows_readable_zoomable_and_nudged_from_the_keyboard(page, serv
     page.wait_for_function("() => document.getElementById('page').dataset.zoom === ''")
 
 
+def settle_gains(page) -> None:
+    """Wait until the gains page has drawn its push history and its reachability probe has answered.
+
+    Both land after the device form is on the page and move it down; a click aimed while they
+    land can miss the button (seen in CI under load).
+    """
+    wait_ready(page, "gains")
+    page.wait_for_function("() => !(document.getElementById('device-reachability')?.textContent || '').includes('checking')")
+
+
 def test_push_shows_the_safety_gate_and_one_table_hash(page, server):
     """Items 4 and 10 (a device URL without a scheme)."""
     from device_bridge.simbike.testing import running_simbike
@@ -219,6 +229,8 @@ def test_push_shows_the_safety_gate_and_one_table_hash(page, server):
     page.get_by_role("button", name="Compute and store").click()
     page.wait_for_function("() => document.getElementById('gains-plot')?.data?.length === 6")
     table = page.request.get("/api/gain-tables").json()[-1]
+    page.wait_for_url(f"**/#/gains?table={table['id']}")
+    settle_gains(page)
     assert page.locator("#table-hash").inner_text() == table["content_hash"][:12]
     # a URL without a scheme is refused at the field, in words
     page.get_by_label("Device name").fill("no scheme")
@@ -232,6 +244,7 @@ def test_push_shows_the_safety_gate_and_one_table_hash(page, server):
         page.get_by_label("Serial URL").fill(url)
         page.get_by_role("button", name="Register device").click()
         page.wait_for_selector(f'#push-device option:has-text("{name}")', state="attached")
+        settle_gains(page)
         page.locator("#push-device").select_option(label=f"{name} ({url})")
         page.get_by_role("button", name="Push to bike…").click()
         page.locator("#push-confirm-name").fill(name)
