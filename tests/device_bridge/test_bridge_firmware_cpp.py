@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import shutil
 import subprocess
 from pathlib import Path
@@ -16,10 +17,30 @@ GXX = shutil.which("g++")
 needs_gxx = pytest.mark.skipif(GXX is None, reason="g++ is not installed: cannot build device_bridge/firmware on this host")
 
 
+def _same_vector_line(committed: str, generated: str) -> bool:
+    """Frames, hashes and tables must match byte for byte; a ``command`` line holds floating-point
+    results of the Python law, whose last digit depends on the machine's BLAS kernels (seen: one ulp
+    between two Xeons), so its numbers are compared to 1e-12 relative (the firmware test uses 1e-9)."""
+    if not committed.startswith("command ") or not generated.startswith("command "):
+        return committed == generated
+    a, b = committed.split()[1:], generated.split()[1:]
+    return len(a) == len(b) and all(math.isclose(float(x), float(y), rel_tol=1e-12, abs_tol=1e-15) for x, y in zip(a, b, strict=True))
+
+
 def test_committed_vectors_match_the_codec() -> None:
     """Firmware developers without Python use the committed file: it must not drift."""
     committed = (FIRMWARE / "test" / "vectors.txt").read_text(encoding="ascii").splitlines()
-    assert committed == generate_vectors(), "regenerate with: python -m device_bridge.vectors device_bridge/firmware/test/vectors.txt"
+    generated = generate_vectors()
+    assert len(committed) == len(generated), "regenerate with: python -m device_bridge.vectors device_bridge/firmware/test/vectors.txt"
+    drifted = [i + 1 for i, (a, b) in enumerate(zip(committed, generated, strict=True)) if not _same_vector_line(a, b)]
+    assert not drifted, f"vectors.txt lines {drifted[:5]} drifted: regenerate with: python -m device_bridge.vectors device_bridge/firmware/test/vectors.txt"
+
+
+def test_a_changed_command_digit_is_seen_as_drift() -> None:
+    line = "command 1.0 0.1 0.2 0.3 0.4 0.5 1000000000.0 -0.5300930877575533"
+    assert _same_vector_line(line, line.replace("-0.5300930877575533", "-0.530093087757553"))
+    assert not _same_vector_line(line, line.replace("-0.5300930877575533", "-0.5300930877"))
+    assert not _same_vector_line("frame 01 02", "frame 01 03")
 
 
 @pytest.fixture(scope="module")
