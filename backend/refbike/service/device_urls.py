@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from refbike.service.problems import Problem
+from refbike.service.errors import Invalid
 from refbike.service.settings import Settings
 
 __all__ = ["check_device_url"]
 
 
 def check_device_url(settings: Settings, url: str, field: str = "serial_url") -> str:
-    """``url`` if the settings' policy allows it, else a 422 problem naming ``field``.
+    """``url`` if the settings' policy allows it, else :class:`Invalid` (422) naming ``field``.
 
     The bridge checks again at every open, so a URL stored before the policy tightened, or
     written to the database by other means, is refused there too.
@@ -19,4 +19,4 @@ def check_device_url(settings: Settings, url: str, field: str = "serial_url") ->
     try:
         return settings.device_url_policy().check(url)
     except DeviceUrlRefused as exc:
-        raise Problem(422, "Device URL refused", f"{field}: {exc.reason}", field) from None
+        raise Invalid(f"{field}: {exc.reason}", field, "Device URL refused") from None

@@ -7,9 +7,11 @@ own :class:`refbike.store.repositories.NotFound`.
 
 from __future__ import annotations
 
+from typing import Any
+
 from refbike.store.repositories import NotFound
 
-__all__ = ["ServiceError", "Invalid", "Conflict", "NotFound"]
+__all__ = ["ServiceError", "Invalid", "Conflict", "NotReady", "NotFound"]
 
 
 class ServiceError(Exception):
@@ -18,10 +20,12 @@ class ServiceError(Exception):
     status = 422
     default_title = "Invalid request"
 
-    def __init__(self, message: str, field: str | None = None, title: str | None = None) -> None:
+    def __init__(self, message: str, field: str | None = None, title: str | None = None, **extra: Any) -> None:
         super().__init__(message)
         self.field = field
         self.title = title or self.default_title
+        #: further members of the problem document (JSON values), e.g. the refused push's id
+        self.extra = extra
 
 
 class Invalid(ServiceError):
@@ -33,3 +37,9 @@ class Conflict(ServiceError):
 
     status = 409
     default_title = "Conflict"
+
+
+class NotReady(Conflict):
+    """The resource exists but is not in a state the request needs (e.g. a run that has not succeeded; 409)."""
+
+    default_title = "Not ready"

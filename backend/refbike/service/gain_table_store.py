@@ -1,20 +1,40 @@
-"""Gain tables: content hash, downloads (CSV, C header), tables computed from designs, the push gate."""
+"""Gain tables: content hash, downloads (CSV, C header), tables computed from designs, storing, the push gate.
+
+Tables are immutable and identified by their content hash (the numbers and, for a compensated
+table, its compensation block). A compensated table carries a :class:`CompensationRecord`: the
+contract's section-5 block the firmware runs, and what the compensation design predicted for it.
+This module never sees HTTP types: it raises :class:`refbike.service.errors.Invalid`.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field, ValidationError
+from sqlalchemy import select
+from sqlalchemy.orm import Session
 
+from device_bridge.table import MAX_ROWS as DEVICE_MAX_ROWS
 from refbike.dynamics.closed_loop import reference_loop
+from refbike.dynamics.compensation import COMPENSATION_BOUNDS, Compensation, CompensationError
 from refbike.dynamics.controllers import THESIS_SIL, ModelMatching, SilController
 from refbike.dynamics.gain_table import GainSchedule, build_gain_table
 from refbike.dynamics.safety import SafetyReport, check_gain_table
 from refbike.service.design_loading import LoadedDesign
+from refbike.service.errors import Invalid
+from refbike.service.fields import Strict
+from refbike.store.models import StoredGainTable
+from refbike.store.repositories import NotFound
 
-__all__ = ["LAB_SIL", "gain_table_hash", "csv_text", "c_header", "design_matching", "gain_table_for_design", "push_gate"]
+__all__ = ["LAB_SIL", "DEVICE_MAX_ROWS", "gain_table_hash", "csv_text", "c_header", "design_matching", "gain_table_for_design",
+           "push_gate", "check_numbers", "store_table", "table_numbers_for_design", "load_table", "download",
+           "CompensationBlock", "PredictedWeaves", "CompensationRecord", "compensation_record", "Download"]
 
 #: the SIL controller the lab's firmware runs
 LAB_SIL = THESIS_SIL
@@ -22,9 +42,14 @@ LAB_SIL = THESIS_SIL
 Rows = Sequence[Sequence[float]]
 
 
-def gain_table_hash(speeds: Sequence[float], F_total: Rows, G: Rows) -> str:
-    """sha256 of the canonical JSON of the numbers (exactly as given)."""
-    canon = json.dumps({"speeds": speeds, "F_total": F_total, "G": G}, separators=(",", ":"), allow_nan=False)
+def gain_table_hash(speeds: Sequence[float], F_total: Rows, G: Rows, compensation: dict[str, Any] | None = None) -> str:
+    """sha256 of the canonical JSON of the numbers (exactly as given) and, when there is one, of the
+    compensation block (contract form): the same gains with another block are another table.
+    A plain table hashes as it always has (no ``compensation`` key)."""
+    doc: dict[str, Any] = {"speeds": speeds, "F_total": F_total, "G": G}
+    if compensation is not None:
+        doc["compensation"] = compensation
+    canon = json.dumps(doc, separators=(",", ":"), allow_nan=False, sort_keys=compensation is not None)
     return hashlib.sha256(canon.encode()).hexdigest()
 
 
@@ -74,3 +99,192 @@ def push_gate(design: LoadedDesign, speeds: Sequence[float], F_total: Rows, G: R
     controller = design_matching(design, sil)
     table = GainSchedule(np.asarray(speeds, dtype=float), np.asarray(F_total, dtype=float), np.asarray(G, dtype=float))
     return check_gain_table(design.plant, table, reference_loop(controller.reference, sil))
+
+
+# --- the compensation block a table carries -----------------------------------------------------
+def _bounded(key: str, description: str) -> Any:
+    lo, hi = COMPENSATION_BOUNDS[key]
+    return Field(default=None, ge=lo, le=hi, description=f"{description}; within [{lo:g}, {hi:g}]")
+
+
+class SpeedSensorBlock(Strict):
+    slope: float = Field(ge=COMPENSATION_BOUNDS["speed_slope"][0], le=COMPENSATION_BOUNDS["speed_slope"][1],
+                         description="v_m = slope v + offset, dimensionless")
+    offset: float = Field(ge=COMPENSATION_BOUNDS["speed_offset"][0], le=COMPENSATION_BOUNDS["speed_offset"][1], description="m/s")
+
+
+class CoulombBlock(Strict):
+    tau: float = Field(ge=COMPENSATION_BOUNDS["coulomb_tau"][0], le=COMPENSATION_BOUNDS["coulomb_tau"][1], description="N m")
+    width: float = Field(ge=COMPENSATION_BOUNDS["coulomb_width"][0], le=COMPENSATION_BOUNDS["coulomb_width"][1], description="rad/s")
+
+
+class CompensationBlock(Strict):
+    """The contract's section-5 ``compensation`` block (absent entries are the identity)."""
+
+    fork_encoder_scale: float | None = _bounded("fork_encoder_scale", "measured / true fork angle")
+    lean_rate_gyro_scale: float | None = _bounded("lean_rate_gyro_scale", "measured / true lean rate")
+    speed_sensor: SpeedSensorBlock | None = None
+    motor_torque_gain: float | None = _bounded("motor_torque_gain", "applied / commanded fork torque")
+    steer_viscous_friction: float | None = _bounded("steer_viscous_friction", "added back, N m s/rad")
+    steer_coulomb_friction: CoulombBlock | None = None
+
+    def contract(self) -> dict[str, Any]:
+        """The block as the contract and the firmware image take it (absent entries left out)."""
+        return self.model_dump(exclude_none=True)
+
+    def numerics(self) -> Compensation:
+        return Compensation.from_dict(self.contract())
+
+
+Pair = list[float] | None
+
+
+class PredictedWeaves(Strict):
+    """Per true speed (m/s), the weave eigenvalue ``[re, im]`` (1/s) of reference + SIL and of the
+    diagnosed model with the plain and with the compensated table; relative errors to the reference."""
+
+    speeds: list[float] = Field(max_length=DEVICE_MAX_ROWS)
+    reference_sil: list[Pair] = Field(max_length=DEVICE_MAX_ROWS)
+    plain: list[Pair] = Field(max_length=DEVICE_MAX_ROWS)
+    compensated: list[Pair] = Field(max_length=DEVICE_MAX_ROWS)
+    error_plain: list[float | None] = Field(max_length=DEVICE_MAX_ROWS)
+    error_compensated: list[float | None] = Field(max_length=DEVICE_MAX_ROWS)
+
+
+class CompensationRecord(Strict):
+    """What a compensated table stores beside its numbers: the block and what its design predicted."""
+
+    block: CompensationBlock
+    diagnosis_run_id: int | None = Field(default=None, ge=1)
+    model: str = Field(default="", max_length=2000, description="the diagnosed model's label")
+    predicted: PredictedWeaves | None = None
+    uncompensable: list[str] = Field(default_factory=list, max_length=64)
+    notes: list[str] = Field(default_factory=list, max_length=64)
+
+
+def compensation_record(doc: Any, field: str = "compensation") -> CompensationRecord:
+    """A stored or computed record, validated (the numerics re-check the block).
+
+    Raises
+    ------
+    Invalid
+        Naming the entry at fault.
+    """
+    try:
+        record = CompensationRecord.model_validate(doc, strict=False)
+        record.block.numerics()
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(x) for x in err["loc"])
+        raise Invalid(f"{field}.{where}: {err['msg']}", f"{field}.{where}", "Invalid compensation block") from None
+    except CompensationError as exc:
+        raise Invalid(str(exc), field, "Invalid compensation block") from None
+    return record
+
+
+# --- storing and reading tables -------------------------------------------------------------
+def check_numbers(speeds: Sequence[float], F_total: Rows, G: Rows) -> None:
+    """Shapes and values of a table: one F row of 4 and one G row of 2 per speed, finite, speeds increasing.
+
+    Raises
+    ------
+    Invalid
+        Naming the row at fault (``F_total.3``).
+    """
+    n = len(speeds)
+    for name, rows, width in (("F_total", F_total, 4), ("G", G, 2)):
+        if len(rows) != n:
+            raise Invalid(f"{name} has {len(rows)} rows for {n} speeds", name, "Invalid gain table")
+        for i, row in enumerate(rows):
+            if len(row) != width:
+                raise Invalid(f"{name}[{i}] has {len(row)} values, expected {width}", f"{name}.{i}", "Invalid gain table")
+            if not all(math.isfinite(x) for x in row):
+                raise Invalid(f"{name}[{i}] is not finite", f"{name}.{i}", "Invalid gain table")
+    if not all(math.isfinite(v) for v in speeds) or any(b <= a for a, b in zip(speeds, speeds[1:], strict=False)):
+        raise Invalid("speeds must be finite and strictly increasing", "speeds", "Invalid gain table")
+
+
+def store_table(db: Session, user_id: int | None, name: str, speeds: Sequence[float], F_total: Rows, G: Rows,
+                notes: str | None, design_revision_id: Callable[[], int | None],
+                compensation: CompensationRecord | None = None) -> tuple[StoredGainTable, bool]:
+    """Store a gain table (committed), or find the identical one already stored.
+
+    Tables are immutable and identified by their content hash, so the same numbers (and block)
+    twice give the stored table back; ``design_revision_id`` is asked only for a new table.
+
+    Returns
+    -------
+    (StoredGainTable, bool)
+        The row and whether it was created now.
+    """
+    speeds = [float(v) for v in speeds]
+    F = [[float(x) for x in row] for row in F_total]
+    G_ = [[float(x) for x in row] for row in G]
+    check_numbers(speeds, F, G_)
+    block = compensation.block.contract() if compensation is not None else None
+    digest = gain_table_hash(speeds, F, G_, block)
+    existing = db.scalar(select(StoredGainTable).where(StoredGainTable.content_hash == digest))
+    if existing is not None:
+        return existing, False
+    row = StoredGainTable(name=name, content_hash=digest, design_revision_id=design_revision_id(), speeds=speeds, F_total=F,
+                          G=G_, notes=notes or "", created_by=user_id,
+                          compensation=compensation.model_dump(mode="json", exclude_none=True) if compensation else None,
+                          diagnosis_run_id=compensation.diagnosis_run_id if compensation else None)
+    db.add(row)
+    db.commit()
+    return db.get(StoredGainTable, row.id), True
+
+
+def table_numbers_for_design(design: LoadedDesign, v_min: float, v_max: float, tolerance: float) -> tuple[GainSchedule, str]:
+    """The firmware table of a stored design and the note that says how it was made.
+
+    Raises
+    ------
+    Invalid
+        When ``v_min`` is not below ``v_max``, the tolerance cannot be met, or the table would
+        need more rows than the device holds.
+    """
+    if not v_min < v_max:
+        raise Invalid(f"v_min {v_min} must be below v_max {v_max}", "v_min")
+    try:
+        numbers = gain_table_for_design(design, v_min, v_max, tolerance)
+    except ValueError as exc:
+        raise Invalid(str(exc), "tolerance") from None
+    if len(numbers.speeds) > DEVICE_MAX_ROWS:
+        raise Invalid(f"the table needs {len(numbers.speeds)} speeds for this tolerance; the device holds {DEVICE_MAX_ROWS}: "
+                      "loosen the tolerance or narrow v_min-v_max", "tolerance", "Gain table too long")
+    rev = design.revision
+    note = (f"computed from design {rev.design_id} v{rev.version}: weave within {numbers.weave_error_bound:.2%} of the exact "
+            f"gains over {v_min:g}-{v_max:g} m/s")
+    return numbers, note
+
+
+def load_table(db: Session, table_id: int, field: str = "table_id") -> StoredGainTable:
+    row = db.get(StoredGainTable, table_id)
+    if row is None:
+        raise NotFound(f"no gain table {table_id}", field)
+    return row
+
+
+@dataclass(frozen=True)
+class Download:
+    body: str
+    media_type: str
+    filename: str
+    etag: str
+
+
+def download(row: StoredGainTable, fmt: Literal["csv", "json", "h"]) -> Download:
+    """A table as CSV, contract JSON (with its compensation block) or a C header."""
+    stem = f"gain-table-{row.id}-{row.content_hash[:12]}"
+    if fmt == "csv":
+        body, media = csv_text(row.speeds, row.F_total, row.G), "text/csv"
+    elif fmt == "json":
+        doc: dict[str, Any] = {"name": row.name, "content_hash": row.content_hash, "speeds": row.speeds,
+                               "F_total": row.F_total, "G": row.G}
+        if row.compensation:
+            doc["compensation"] = compensation_record(row.compensation).block.contract()
+        body, media = json.dumps(doc, indent=1), "application/json"
+    else:
+        body, media = c_header(row.name, row.content_hash, row.speeds, row.F_total, row.G), "text/x-c"
+    return Download(body, media, f"{stem}.{fmt}", f'"{row.content_hash}"')

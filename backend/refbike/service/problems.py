@@ -93,7 +93,7 @@ def install_problem_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(ServiceError)
     async def _service(_: Request, exc: ServiceError) -> JSONResponse:
-        return problem_response(exc.status, exc.title, str(exc), exc.field)
+        return problem_response(exc.status, exc.title, str(exc), exc.field, **exc.extra)
 
     @app.exception_handler(ParameterError)
     async def _parameter(_: Request, exc: ParameterError) -> JSONResponse:

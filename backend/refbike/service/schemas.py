@@ -10,6 +10,7 @@ from pydantic import BaseModel, Field
 
 from device_bridge.table import MAX_ROWS as DEVICE_MAX_ROWS
 from refbike.service.fields import MAX_ID, Id, SilIn, SolveAtIn, Strict
+from refbike.service.gain_table_store import CompensationRecord
 from refbike.service.job_params import AnalysisOptions, MatchSensitivityParams, SensitivityParams
 from refbike.store.models import ROLES
 
@@ -208,6 +209,10 @@ class GainTableOut(BaseModel):
     notes: str
     created_at: datetime
     created_by: int | None
+    compensation: CompensationRecord | None = Field(
+        default=None, description="a compensated table's block (contract section 5, what the firmware runs) and what its "
+                                  "design predicted; the content hash covers the block")
+    diagnosis_run_id: int | None = Field(default=None, description="the diagnosis run a compensated table was designed from")
 
 
 class DeviceIn(Strict):

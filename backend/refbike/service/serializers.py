@@ -71,7 +71,7 @@ def gain_table_out(g: StoredGainTable) -> dict[str, Any]:
     return {"id": g.id, "name": g.name, "content_hash": g.content_hash,
             "design_revision": {"design_id": dr.design_id, "version": dr.version} if dr is not None else None,
             "speeds": g.speeds, "F_total": g.F_total, "G": g.G, "notes": g.notes, "created_at": g.created_at,
-            "created_by": g.created_by}
+            "created_by": g.created_by, "compensation": g.compensation, "diagnosis_run_id": g.diagnosis_run_id}
 
 
 def device_out(d: Device) -> dict[str, Any]:

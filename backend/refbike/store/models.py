@@ -32,7 +32,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 __all__ = [
     "Base", "utcnow", "User", "AuthSession", "ApiToken", "LoginFailure", "AuditEvent",
     "Bicycle", "BicycleRevision", "Design", "DesignRevision", "StoredGainTable", "Device", "Push",
-    "StoredTrial", "TrialReview", "Analysis", "DiagnosisRun", "Job", "ROLES", "TrialWindows",
+    "StoredTrial", "TrialGainTable", "TrialReview", "Analysis", "DiagnosisRun", "Job", "ROLES", "TrialWindows",
 ]
 
 #: roles, most to least privileged
@@ -208,6 +208,11 @@ class StoredGainTable(Base):
     notes: Mapped[str] = mapped_column(Text, default="")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
+    #: a compensated table's record (``gain_table_store.CompensationRecord``: the contract's block and
+    #: what its design predicted); None for a plain table. The content hash covers the block.
+    compensation: Mapped[Any] = mapped_column(JSON, nullable=True)
+    #: the diagnosis run a compensated table was designed from
+    diagnosis_run_id: Mapped[int | None] = mapped_column(ForeignKey("diagnosis_runs.id"), index=True)
     design_revision: Mapped[DesignRevision | None] = relationship(lazy="joined")
 
 
@@ -258,6 +263,22 @@ class StoredTrial(Base):
     notes: Mapped[str] = mapped_column(Text, default="", server_default="")
     #: set when archived: hidden from pickers and the review plots, never deleted, restorable
     archived_at: Mapped[datetime | None]
+
+
+class TrialGainTable(Base):
+    """Which gain table was on the bike for a trial, as a person tagged it: immutable rows, the newest wins.
+
+    ``gain_table_id`` None says "no table" (SIL only, or unknown); a recorded trial's own
+    provenance (``meta.recording.gain_table_hash``) is what the bridge saw and is never changed.
+    """
+
+    __tablename__ = "trial_gain_tables"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id"), index=True)
+    gain_table_id: Mapped[int | None] = mapped_column(ForeignKey("gain_tables.id"))
+    comment: Mapped[str] = mapped_column(Text, default="")
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"))
 
 
 class TrialReview(Base):
