@@ -12,7 +12,9 @@ from refbike.trials.manifest import load_experiment
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("diagnose", help="locate the mismatch between recordings and model and explain it")
+    p = sub.add_parser("diagnose", help="locate the mismatch between recordings and model and explain it",
+                       description="Verdicts: explained, ambiguous, no_significant_mismatch, within_parameter_uncertainty "
+                                   "(the mismatch is no larger than the plant's stated parameter uncertainty allows).")
     p.add_argument("--manifest", required=True, help="experiment manifest (JSON)")
     p.add_argument("--windows", choices=("default", "auto", "manifest"), default="default",
                    help="analysis windows: the manifest's where given (default), automatic, or the manifest's only")

@@ -163,6 +163,9 @@ def diagnosed_model(report: Mapping[str, Any], entry: int = 0) -> DiagnosedModel
         raise ValueError("report: has no ranking, so there is no diagnosed model to compensate")
     if report.get("verdict") == "no_significant_mismatch":
         return DiagnosedModel(source="no significant mismatch")
+    if report.get("verdict") == "within_parameter_uncertainty":
+        # nothing beyond the plant's own measurement uncertainty to compensate
+        return DiagnosedModel(source="within parameter uncertainty")
     best = ranking[entry]
     effects, intervals, scope = [], [], "all"
     for k, e in enumerate(best.get("effects", [])):

@@ -20,6 +20,8 @@ from typing import Any, ClassVar
 
 from refbike.dynamics.parameters import ParameterSet
 
+from .prior import BOUND_SIGMAS, stated_sigma
+
 __all__ = [
     "Effect", "SteerViscousFriction", "SteerCoulombFriction", "MotorTorqueGain", "ForkEncoderScale",
     "LeanRateGyroScale", "SpeedSensorCalibration", "ControlDelay", "ParameterErrorEffect", "TireLateralSlip",
@@ -242,13 +244,16 @@ class ParameterErrorEffect(Effect):
 
     @staticmethod
     def bounds_for(nominal: ParameterSet, parameter: str) -> Range:
-        """Hard limits of the value: 1.5 x the parameter's stated uncertainty, else +/- 30 % of
+        """Hard limits of the value: :data:`~refbike.diagnosis.prior.BOUND_SIGMAS` x the
+        parameter's stated uncertainty (the fit's Gaussian prior, not this bound, keeps it near
+        the stated value, so a value beyond 2 sigma can be found and flagged), else +/- 30 % of
         nominal; a mass, a radius or an inertia other than a product of inertia stays above
         0.1 x its nominal magnitude."""
         value = nominal[parameter]
-        if parameter in nominal.uncertainty and any(nominal.uncertainty[parameter]):
-            minus, plus = nominal.uncertainty[parameter]
-            lo, hi = value - 1.5 * minus, value + 1.5 * plus
+        sigma = stated_sigma(nominal, parameter)
+        if sigma is not None:
+            minus, plus = sigma
+            lo, hi = value - BOUND_SIGMAS * minus, value + BOUND_SIGMAS * plus
         else:
             lo, hi = sorted((0.7 * value, 1.3 * value))
         positive = parameter.startswith(("m", "I")) and not parameter.endswith("xz") or parameter in ("w", "rR", "rF")

@@ -5,7 +5,14 @@ free parameters, start values and physical bounds (those of the effect's class i
 :mod:`refbike.diagnosis.effects`). :func:`fit_hypothesis` fits all components
 at once to all observations of both controller states (robust least squares on residuals
 standardised by the trial-to-trial scatter), and returns the parameters, 95 % intervals from the
-Jacobian, the robust chi-square and BIC = chi2 + k ln n.
+Jacobian, the robust chi-square and BIC = chi2 + prior + k ln n.
+
+A parameter error of a parameter whose stated uncertainty the plant gives
+(:mod:`refbike.diagnosis.prior`) is fitted with that uncertainty as a Gaussian prior (MAP): one
+more residual per such component, ``z`` = sigmas from the stated value, shaped so that the robust
+loss counts it as exactly ``z**2``. The prior is part of ``bic``, the criterion the search ranks
+by, so a value many sigmas outside its measured range needs that much more evidence. Without a
+stated uncertainty nothing changes (no prior row, ``prior = 0``).
 """
 
 from __future__ import annotations
@@ -26,8 +33,10 @@ from .effects import EFFECT_TYPES, MOTOR_SCOPES, Effect, ParameterErrorEffect, m
 from .observations import Observations
 from .perturbation import perturbation
 from .predict import Model, Prediction, Setting, error_measures, phase_residuals, predict
+from .prior import sigmas_from_stated
 
-__all__ = ["Component", "Hypothesis", "FitResult", "single_components", "fit_hypothesis", "residuals", "LOSS_SCALE"]
+__all__ = ["Component", "Hypothesis", "FitResult", "single_components", "fit_hypothesis", "residuals", "LOSS_SCALE",
+           "prior_terms", "prior_rows", "robust_chi2"]
 
 #: residuals beyond this many scatter units count linearly (soft L1), so outlying windows cannot dominate
 LOSS_SCALE = 3.0
@@ -160,9 +169,9 @@ class FitResult:
         Fitted parameters (concatenated over components).
     ci95 : ndarray, shape (k, 2)
     chi2 : float
-        Robust chi-square of the standardised residuals.
+        Robust chi-square of the standardised residuals (the data only).
     bic : float
-        ``chi2 + k ln n``.
+        ``chi2 + prior + k ln n``.
     errors : dict
         The contract's error measures under this model (rad/s, dB).
     feasible : bool
@@ -179,6 +188,8 @@ class FitResult:
     feasible: bool = True
     n_obs: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    #: the Gaussian prior's share of the criterion: sum of squared sigmas from the stated values
+    prior: float = 0.0
 
     def effects(self) -> list[dict[str, Any]]:
         """The contract's ``effects`` list with parameters and 95 % intervals."""
@@ -192,6 +203,25 @@ class FitResult:
         return out
 
 
+def prior_terms(nominal: ParameterSet, hypothesis: Hypothesis) -> list[tuple[int, str]]:
+    """``(index in x, parameter)`` of each parameter error whose parameter has a stated uncertainty."""
+    out, i = [], 0
+    for c in hypothesis.components:
+        if c.effect == "parameter_error" and sigmas_from_stated(nominal, c.keys[0], nominal[c.keys[0]]) is not None:
+            out.append((i, c.keys[0]))
+        i += len(c.keys)
+    return out
+
+
+def prior_rows(nominal: ParameterSet, terms: Sequence[tuple[int, str]], x: Sequence[float]) -> NDArray[np.float64]:
+    """The prior's residual rows: ``z sqrt(1 + z^2 / (4 c^2))`` with ``z`` the sigmas from the
+    stated value and ``c`` = :data:`LOSS_SCALE`, which the soft-L1 loss (:func:`robust_chi2`)
+    turns back into exactly ``z**2``: the prior stays Gaussian under the robust loss."""
+    z = np.array([sigmas_from_stated(nominal, name, x[i]) for i, name in terms], dtype=float)
+    z = np.clip(z, -1e6, 1e6)
+    return z * np.sqrt(1.0 + z**2 / (4 * LOSS_SCALE**2))
+
+
 def fit_hypothesis(setting: Setting, obs: Observations, hypothesis: Hypothesis, *, bias: NDArray[np.complex128] | None = None,
                    use_speed: bool = False, start: Sequence[float] | None = None, max_nfev: int | None = None) -> FitResult:
     """Fit a hypothesis jointly to every observation (robust, bounded least squares)."""
@@ -201,8 +231,11 @@ def fit_hypothesis(setting: Setting, obs: Observations, hypothesis: Hypothesis, 
     x0 = np.clip(x0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
     width = hi - lo
 
+    terms = prior_terms(setting.nominal, hypothesis)
+
     def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        return residuals(obs, predict(setting, hypothesis.model(x), obs, bias), use_speed)
+        r = residuals(obs, predict(setting, hypothesis.model(x), obs, bias), use_speed)
+        return np.concatenate([r, prior_rows(setting.nominal, terms, x)]) if terms else r
 
     if hypothesis.n_parameters:
         # the scatter makes parameters meaningful to ~1e-3 of their range: no point polishing further
@@ -212,13 +245,17 @@ def fit_hypothesis(setting: Setting, obs: Observations, hypothesis: Hypothesis, 
         x, r, J = sol.x, sol.fun, sol.jac
     else:
         x, r, J = x0, fun(x0), np.zeros((0, 0))
+    prior = 0.0
+    if terms:
+        prior = robust_chi2(r[-len(terms):])
+        r = r[:-len(terms)]
     chi2 = robust_chi2(r)
     n = r.size
     k = hypothesis.n_parameters
     ci = np.zeros((k, 2))
     if k:
         dof = max(n - k, 1)
-        scale = max(chi2 / dof, 1.0)
+        scale = max((chi2 + prior) / dof, 1.0)
         try:
             cov = np.linalg.pinv(J.T @ J) * scale
             half = 1.96 * np.sqrt(np.clip(np.diag(cov), 0, None))
@@ -230,4 +267,5 @@ def fit_hypothesis(setting: Setting, obs: Observations, hypothesis: Hypothesis, 
     feasible = True
     if model.perturbation.plant_changes:
         feasible = check_feasibility(model.perturbation.true_plant(setting.nominal)).feasible
-    return FitResult(hypothesis, x, ci, chi2, chi2 + k * math.log(n), error_measures(obs, pred), pred, feasible, n)
+    return FitResult(hypothesis, x, ci, chi2, chi2 + prior + k * math.log(n), error_measures(obs, pred), pred, feasible, n,
+                     prior=prior)

@@ -6,6 +6,20 @@ locates the mismatch (:mod:`.localise`), runs the model search (:mod:`.search`),
 winner on held-out data (:mod:`.held_out`) and writes the report: the verdict, the ranking with
 each model's sentence (every effect says itself, :meth:`~refbike.diagnosis.effects.Effect.sentence`),
 the fit block and the measured-versus-predicted comparison the diagnosis page draws.
+
+Verdicts: ``explained``, ``ambiguous`` and ``no_significant_mismatch`` (the contract's), and
+``within_parameter_uncertainty``: the nominal model misses the recordings, but the plant's stated
+parameter uncertainty accounts for it (:mod:`.uncertainty`): the best model does not beat the
+null hypothesis "nominal within its stated uncertainty" by :data:`SIGNIFICANT_BIC`, or it is made
+of parameter errors only, each within :data:`~refbike.diagnosis.prior.IMPLAUSIBLE_SIGMAS` of its
+stated value. The sentence of that verdict names the parameters whose uncertainty could account
+for what was seen and whose re-measurement would shrink the predicted spread most.
+
+With a stated uncertainty the report adds ``parameter_uncertainty`` (see
+:func:`_uncertainty_block`), the mismatch statements ``parameter_spread`` and
+``z_with_uncertainty``, and each parameter error of the ranking ``sigmas`` and ``implausible``
+(beyond 2 sigma, and the explanation says "implausible against the measured value: re-measure
+NAME"). A plant without stated uncertainties gets the report exactly as before.
 """
 
 from __future__ import annotations
@@ -27,7 +41,17 @@ from .held_out import held_out
 from .localise import localise
 from .observations import Observations, collect_observations
 from .predict import Model, Prediction, Setting, estimator_bias
+from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma
 from .search import SIGNIFICANT_BIC, Cancelled, FitRunner, Progress, SerialRunner, search, speed_evidence
+from .uncertainty import (
+    ParameterSpread,
+    UncertaintyNull,
+    component_checks,
+    null_sentence,
+    parameter_spread,
+    spread_shares,
+    uncertainty_null,
+)
 
 __all__ = ["diagnose", "setting_from_experiment", "comparison", "explanation", "Cancelled", "SIGNIFICANT_BIC",
            "AMBIGUOUS_BIC"]
@@ -55,7 +79,14 @@ def explanation(setting: Setting, fit: FitResult, nominal: FitResult) -> str:
              for comp, values in zip(fit.hypothesis.components, fit.hypothesis.split(fit.x))]
     before, after = nominal.errors, fit.errors
     change = ", ".join(f"{k.replace('_', ' ')} {before[k]:.2f} -> {after[k]:.2f}" for k in sorted(after) if k in before)
-    return f"The recordings fit best with {' and '.join(parts)} ({change})."
+    flags = ""
+    for comp, values in zip(fit.hypothesis.components, fit.hypothesis.split(fit.x)):
+        z = sigmas_from_stated(setting.nominal, comp.keys[0], float(values[0])) if comp.effect == "parameter_error" else None
+        if z is not None and abs(z) > IMPLAUSIBLE_SIGMAS:
+            name = comp.keys[0]
+            flags += (f" {name} = {float(values[0]):.4g} is {abs(z):.1f} sigma from its stated "
+                      f"{setting.nominal[name]:.4g}: implausible against the measured value: re-measure {name}.")
+    return f"The recordings fit best with {' and '.join(parts)} ({change}).{flags}"
 
 
 def comparison(obs: Observations, nominal: Prediction, best: Prediction) -> dict[str, list[dict[str, Any]]]:
@@ -143,27 +174,76 @@ def _alternative(winner: FitResult, others: Sequence[FitResult]) -> FitResult | 
     return None
 
 
-def _alternative(winner: FitResult, others: Sequence[FitResult]) -> FitResult | None:
-    """The best hypothesis that explains the data another way: without the winner's main effect."""
-    main = winner.hypothesis.components[0].label if winner.hypothesis.components else ""
-    for f in others:
-        if main not in {c.label for c in f.hypothesis.components}:
-            return f
-    return None
+def _only_plausible_parameter_errors(checks: Sequence[dict[str, Any]], winner: FitResult) -> bool:
+    """Whether the winner is made of parameter errors only, each within its stated uncertainty."""
+    comps = winner.hypothesis.components
+    by_label = {c["label"]: c for c in checks}
+    return bool(comps) and all(c.effect == "parameter_error" and "sigmas" in by_label.get(c.label, {})
+                               and by_label[c.label]["within_parameter_uncertainty"] for c in comps)
 
 
-def _verdict(winner: FitResult, runner_up: FitResult | None, nominal: FitResult, mismatch: list[dict[str, Any]]) -> str:
+def _verdict(winner: FitResult, runner_up: FitResult | None, nominal: FitResult, mismatch: list[dict[str, Any]],
+             null: UncertaintyNull | None = None, checks: Sequence[dict[str, Any]] = ()) -> str:
     if winner.bic - nominal.bic > -SIGNIFICANT_BIC and not any(abs(m["z"]) >= 4 for m in mismatch):
         return "no_significant_mismatch"
+    if null is not None and (_only_plausible_parameter_errors(checks, winner)
+                             or winner.bic > null.criterion - SIGNIFICANT_BIC):
+        return "within_parameter_uncertainty"
     if runner_up is not None and runner_up.bic - winner.bic < AMBIGUOUS_BIC:
         return "ambiguous"
     return "explained"
 
 
+def _effects(setting: Setting, f: FitResult) -> list[dict[str, Any]]:
+    """The contract's effects list; a parameter error of a parameter with a stated uncertainty
+    also says how many sigmas (signed) its value lies from the stated one."""
+    out = f.effects()
+    for e in out:
+        if e["effect"] == "parameter_error":
+            (name, value), = e["parameters"].items()
+            z = sigmas_from_stated(setting.nominal, name, value)
+            if z is not None:
+                e["sigmas"] = float(z)
+                e["implausible"] = bool(abs(z) > IMPLAUSIBLE_SIGMAS)
+    return out
+
+
 def _entry(setting: Setting, f: FitResult, nominal: FitResult) -> dict[str, Any]:
-    return {"effects": f.effects(), "error_before": float(np.mean(list(nominal.errors.values()))),
+    return {"effects": _effects(setting, f), "error_before": float(np.mean(list(nominal.errors.values()))),
             "error_after": float(np.mean(list(f.errors.values()))), "delta_bic": float(f.bic - nominal.bic),
             "errors": f.errors, "explanation": explanation(setting, f, nominal), "label": f.hypothesis.label}
+
+
+def _uncertainty_block(setting: Setting, spread: ParameterSpread, null: UncertaintyNull, checks: list[dict[str, Any]],
+                       winner: FitResult, nominal: FitResult, verdict: str) -> dict[str, Any]:
+    """The report's ``parameter_uncertainty`` block (see the module docstring)."""
+    plant = setting.nominal
+    shares = spread_shares(spread)
+    sentence, named = null_sentence(plant, null, shares, nominal)
+    within = [c["label"] for c in checks if c["within_parameter_uncertainty"]]
+    beyond = [c["label"] for c in checks if not c["within_parameter_uncertainty"]]
+    top = next(iter(shares))
+    if verdict != "within_parameter_uncertainty":
+        parts = []
+        if within:
+            parts.append(f"within the plant's stated parameter uncertainty (its parameters could do what they do): "
+                         f"{', '.join(within)}")
+        if beyond:
+            parts.append(f"beyond it: {', '.join(beyond)}")
+        sentence = ("Of the best model's components, " + "; ".join(parts) + ".") if parts else ""
+        if within:
+            sentence += (f" Re-measuring {top} would shrink the predicted spread most "
+                         f"(it carries {shares[top]:.0%} of it).")
+    return {
+        "parameters": {n: {"value": plant[n], "sigma": list(stated_sigma(plant, n) or (0.0, 0.0)),
+                           "spread_share": shares[n]} for n in spread.names},
+        "null": {"delta_bic": float(null.criterion - nominal.bic), "values": null.values, "sigmas": null.sigmas,
+                 "errors": null.fit.errors, "feasible": bool(null.fit.feasible), "named": named},
+        "winner_vs_null_delta_bic": float(winner.bic - null.criterion),
+        "components": checks,
+        "re_measure": top,
+        "sentence": sentence.strip(),
+    }
 
 
 def _nominal_fit(runner: FitRunner, setting: Setting, obs: Observations, use_speed: bool) -> FitResult:
@@ -226,12 +306,18 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
               parameters: Sequence[str] | None) -> dict[str, Any]:
     use_speed = speed_evidence(obs)
     nominal = _nominal_fit(runner, setting, obs, use_speed)
-    mismatch = localise(obs, nominal.prediction)
+    spread = parameter_spread(setting, obs, nominal, use_speed)
+    mismatch = localise(obs, nominal.prediction, spread=spread.columns if spread is not None else ())
     found = search(runner, setting, obs, single_components(experiment.plant, parameters), nominal.extra["bias"], use_speed)
-    runner.step(0.95, "checking the winner on held-out trials")
     winner = found.leaders[0]
+    null = checks = None
+    if spread is not None:
+        runner.step(0.93, "fitting the plant's parameters within their stated uncertainty")
+        null = uncertainty_null(setting, obs, nominal, spread, use_speed)
+        checks = component_checks(setting, obs, winner, spread, use_speed)
+    runner.step(0.95, "checking the winner on held-out trials")
     runner_up = _alternative(winner, found.leaders[1:])
-    verdict = _verdict(winner, runner_up, nominal, mismatch)
+    verdict = _verdict(winner, runner_up, nominal, mismatch, null, checks or ())
     report: dict[str, Any] = {
         "verdict": verdict,
         "mismatch": mismatch,
@@ -242,6 +328,10 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
         "observations": {"weave": len(obs.weave), "bode": len(obs.bode), "rejected_windows": obs.rejected,
                          "scatter": obs.scatter, "speed_evidence": use_speed},
     }
+    if spread is not None and null is not None:
+        report["parameter_uncertainty"] = _uncertainty_block(setting, spread, null, checks or [], winner, nominal, verdict)
+        if verdict == "within_parameter_uncertainty":
+            report["ranking"][0]["explanation"] += " " + report["parameter_uncertainty"]["sentence"]
     if verdict == "ambiguous":
         assert runner_up is not None
         report["separating_measurement"] = _separating_measurement(setting, winner, runner_up, obs)

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from .fitting import Component, FitResult, Hypothesis, fit_hypothesis, residuals
 from .observations import Observations
 from .predict import Setting, estimator_bias, predict
+from .prior import sigmas_from_stated, symmetric_sigma
 
 __all__ = ["SIGNIFICANT_BIC", "Cancelled", "Progress", "FitRunner", "SerialRunner", "SearchResult", "search",
            "speed_evidence", "fit_l4l", "task_cost"]
@@ -134,9 +135,13 @@ def screen_parameters(setting: Setting, obs: Observations, comps: Sequence[Compo
         trial = Hypothesis(base_hyp.components + (comp,))
         r1 = residuals(obs, predict(setting, trial.model(base_x + [x0[0] + h]), obs, bias), use_speed)
         j = (r1 - r0) / h
-        step = -float(j @ r0) / max(float(j @ j), 1e-300)
+        # with a stated uncertainty, the step and its gain under the fit's Gaussian prior (MAP)
+        sigma = symmetric_sigma(setting.nominal, comp.keys[0])
+        curvature = 1.0 / sigma**2 if sigma > 0 else 0.0
+        step = -float(j @ r0) / max(float(j @ j) + curvature, 1e-300)
         step = float(np.clip(x0[0] + step, comp.lower[0], comp.upper[0]) - x0[0])
-        gain = float(r0 @ r0 - np.sum((r0 + j * step) ** 2))
+        z = sigmas_from_stated(setting.nominal, comp.keys[0], x0[0] + step)
+        gain = float(r0 @ r0 - np.sum((r0 + j * step) ** 2)) - (z**2 if z is not None else 0.0)
         scored.append((gain, comp))
     scored.sort(key=lambda s: -s[0])
     return [c for _, c in scored[:keep]]

@@ -102,9 +102,10 @@ async function drawReport(box, run, trials, query) {
       h("button", { type: "button", class: "secondary", id: "diag-print", onclick: () => window.print() }, "Print report / save as PDF")) : null));
   const r = job?.result;
   if (!r) return;
-  const verdict = { explained: ["ok", "explained"], ambiguous: ["warn", "ambiguous"], no_significant_mismatch: ["", "no significant mismatch"] }[r.verdict] || ["", words(r.verdict)];
+  const verdict = { explained: ["ok", "explained"], ambiguous: ["warn", "ambiguous"], no_significant_mismatch: ["", "no significant mismatch"], within_parameter_uncertainty: ["", "within parameter uncertainty"] }[r.verdict] || ["", words(r.verdict)];
   box.append(h("div", { class: "panel" }, h("h2", {}, "Where the mismatch is ", h("span", { class: `badge ${verdict[0]}` }, verdict[1])),
-    r.mismatch?.length ? h("ul", { id: "diag-mismatch" }, r.mismatch.map((m) => h("li", {}, describe(m)))) : h("p", {}, "No observable differs significantly from theory.")));
+    r.mismatch?.length ? h("ul", { id: "diag-mismatch" }, r.mismatch.map((m) => h("li", {}, describe(m)))) : h("p", {}, "No observable differs significantly from theory."),
+    r.parameter_uncertainty?.sentence ? h("p", { id: "diag-parameter-uncertainty" }, r.parameter_uncertainty.sentence) : null));
   const rk = r.ranking || [];
   box.append(h("div", { class: "panel" }, h("h2", {}, "Ranked explanations"), h("ol", { id: "diag-ranking" }, rk.map((e) => h("li", {},
     h("strong", {}, capital(effectWords(e.label))), ` — Δ BIC ${fmt(e.delta_bic, 3)}, error ${fmt(e.error_before, 3)} → ${fmt(e.error_after, 3)}`, h("br"), h("span", {}, explanationWords(e.explanation))))),

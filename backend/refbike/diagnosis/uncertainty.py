@@ -1,0 +1,316 @@
+"""The plant's stated parameter uncertainty in the null hypothesis.
+
+The nominal model's predictions are uncertain because its parameters are: a parameter set
+states, per parameter, a one-sigma uncertainty (:mod:`refbike.diagnosis.prior`). This module
+propagates that uncertainty through the same like-for-like prediction chain the fits use
+(sampled loop, weave estimator bias, Bode window bias: :func:`refbike.diagnosis.predict.predict`)
+and asks whether the recordings differ from the nominal model by more than it allows.
+
+Propagation is linear: :func:`parameter_spread` differences the standardised residuals
+centrally over +-half a stated sigma of each uncertain parameter (two predictions per
+parameter, a few milliseconds each; the estimator bias of the nominal model is kept, since it
+changes slowly with the parameters), giving the Jacobian ``J`` (n observations x m parameters,
+per one sigma). Linearisation rather than an ensemble: the spread is wanted per observation and
+per parameter (which parameter's re-measurement would shrink it most), which an ensemble only
+gives with many more predictions, and the nonlinear part is taken care of where it matters by
+refitting (:func:`uncertainty_null` fits the parameters themselves, MAP, through the full chain).
+
+- :func:`uncertainty_null`: the null hypothesis "nominal within its stated uncertainty": every
+  uncertain parameter fitted at once with its Gaussian prior. Its criterion is
+  ``chi2 + prior + ln det(I + J'J)``, the Laplace approximation of -2 ln evidence (the Occam
+  factor of a parameter the data determine well is about ln n, as in BIC; one they do not
+  determine costs nearly nothing, since its measured value already pins it down), so it ranks
+  against the hypotheses' BIC.
+- :func:`component_checks`: per component of a model, whether what it does to the predictions
+  lies within the spread (``s' (I + J J')^-1 s`` below :data:`WITHIN_CRITERION`, ``s`` the
+  component's signature) or, for a parameter error, whether its value is within
+  :data:`~refbike.diagnosis.prior.IMPLAUSIBLE_SIGMAS` of the stated one.
+- :func:`spread_shares`: each parameter's share of the predicted spread, so the report can say
+  whose re-measurement would shrink it most.
+
+Numerics only: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from refbike.dynamics.parameters import UNITS, ParameterSet
+
+from .effects import ParameterErrorEffect
+from .fitting import Component, FitResult, Hypothesis, fit_hypothesis, residuals
+from .observations import Observations
+from .predict import Prediction, Setting, estimator_bias, predict
+from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma, symmetric_sigma, uncertain_parameters
+
+__all__ = ["ParameterSpread", "UncertaintyNull", "parameter_spread", "uncertainty_null", "component_checks",
+           "spread_shares", "null_sentence", "describe_value", "WITHIN_CRITERION", "NULL_MAX_NFEV"]
+
+#: a component whose signature leaves less than this (chi-square units) beyond the parameter
+#: spread could be the plant's parameters within their stated uncertainty (the search's
+#: strong-evidence threshold)
+WITHIN_CRITERION = 10.0
+#: function evaluations of the null's joint MAP fit (it starts from the linear solution)
+NULL_MAX_NFEV = 20
+#: central-difference half step, stated sigmas
+HALF_STEP = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class ParameterSpread:
+    """The linearised effect of the plant's stated uncertainty on every prediction.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The uncertain parameters (paper's order).
+    sigma : ndarray, shape (m,)
+        One symmetric sigma per parameter (mean of the stated minus and plus), its unit.
+    J : ndarray, shape (n, m)
+        Change of the standardised residuals (observed - predicted) / scatter per one sigma.
+    columns : list of Prediction
+        The nominal prediction with each parameter moved by one sigma (linearised): what
+        :func:`refbike.diagnosis.localise.localise` takes as ``spread``.
+    """
+
+    names: tuple[str, ...]
+    sigma: NDArray[np.float64]
+    J: NDArray[np.float64]
+    columns: list[Prediction] = field(default_factory=list)
+
+    def whitened(self, r: NDArray[np.float64]) -> float:
+        """``r' (I + J J')^-1 r``: what is left of the residuals ``r`` (standardised) beyond
+        the parameter spread (Woodbury: ``r'r - g' (I + J'J)^-1 g``, ``g = J'r``)."""
+        g = self.J.T @ r
+        return float(r @ r - g @ np.linalg.solve(np.eye(len(self.names)) + self.J.T @ self.J, g))
+
+    def occam(self) -> float:
+        """``ln det(I + J'J)``: the null's cost for fitting the parameters under their prior."""
+        sign, logdet = np.linalg.slogdet(np.eye(len(self.names)) + self.J.T @ self.J)
+        return float(logdet) if sign > 0 else 0.0
+
+    def linear_map(self, r0: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Linear MAP step (sigmas) of the parameters from residuals ``r0``: argmin
+        ``|r0 + J d|^2 + |d|^2``."""
+        return -np.linalg.solve(np.eye(len(self.names)) + self.J.T @ self.J, self.J.T @ r0)
+
+
+def _moved(pred_a: Prediction, pred_b: Prediction, factor: float, base: Prediction) -> Prediction:
+    """``base + factor (pred_a - pred_b)`` field by field (phases wrapped)."""
+    def lin(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], wrap: bool = False) -> NDArray[np.float64]:
+        if c.size == 0 or a.shape != c.shape:
+            return c
+        d = a - b
+        if wrap:
+            d = (d + 180.0) % 360.0 - 180.0
+        return c + factor * d
+
+    return Prediction(lin(pred_a.sigma, pred_b.sigma, base.sigma), lin(pred_a.omega, pred_b.omega, base.omega),
+                      lin(pred_a.lean_rate_db, pred_b.lean_rate_db, base.lean_rate_db),
+                      lin(pred_a.fork_angle_db, pred_b.fork_angle_db, base.fork_angle_db),
+                      lin(pred_a.speed_logged, pred_b.speed_logged, base.speed_logged),
+                      lin(pred_a.lean_rate_deg, pred_b.lean_rate_deg, base.lean_rate_deg, True),
+                      lin(pred_a.fork_angle_deg, pred_b.fork_angle_deg, base.fork_angle_deg, True))
+
+
+def parameter_spread(setting: Setting, obs: Observations, nominal: FitResult, use_speed: bool,
+                     names: Sequence[str] | None = None) -> ParameterSpread | None:
+    """The Jacobian of the like-for-like predictions with respect to the uncertain parameters.
+
+    Parameters
+    ----------
+    setting : Setting
+    obs : Observations
+    nominal : FitResult
+        The nominal model's fit (its ``extra["bias"]``: the estimator bias kept for every step).
+    use_speed : bool
+        Whether the logged speed is part of the residuals.
+    names : sequence of str, optional
+        Default: every parameter of the linear model with a stated uncertainty.
+
+    Returns
+    -------
+    ParameterSpread or None
+        None when the plant states no uncertainty (the diagnosis then runs as without this module).
+    """
+    plant = setting.nominal
+    names = uncertain_parameters(plant, names)
+    if not names:
+        return None
+    bias = nominal.extra.get("bias")
+    base = nominal.prediction
+    cols, preds, sig = [], [], []
+    for name in names:
+        minus, plus = stated_sigma(plant, name)  # type: ignore[misc]
+        lo, hi = ParameterErrorEffect.bounds_for(plant, name)
+        v = plant[name]
+        up, down = min(v + HALF_STEP * plus, hi), max(v - HALF_STEP * minus, lo)
+        if up - down <= 0:
+            up, down = v, v
+        comp = Component.parameter_error(plant, name)
+        hyp = Hypothesis((comp,))
+        p_up = predict(setting, hyp.model([up]), obs, bias) if up != v else base
+        p_down = predict(setting, hyp.model([down]), obs, bias) if down != v else base
+        s = symmetric_sigma(plant, name)
+        factor = s / (up - down) if up > down else 0.0
+        cols.append(factor * (residuals(obs, p_up, use_speed) - residuals(obs, p_down, use_speed)))
+        preds.append(_moved(p_up, p_down, factor, base))
+        sig.append(s)
+    J = np.column_stack(cols)
+    # an observation the model cannot predict (residual pinned at its cap) carries no spread
+    J = np.where(np.isfinite(J), J, 0.0)
+    return ParameterSpread(tuple(names), np.array(sig), J, preds)
+
+
+@dataclass(frozen=True, eq=False)
+class UncertaintyNull:
+    """The nominal model within its stated uncertainty, fitted (every uncertain parameter at once,
+    each with its Gaussian prior).
+
+    Attributes
+    ----------
+    fit : FitResult
+        The joint MAP fit (a hypothesis of one parameter error per uncertain parameter).
+    criterion : float
+        ``chi2 + prior + ln det(I + J'J)``: comparable with a hypothesis's BIC.
+    values : dict of str to float
+        Fitted values (SI units).
+    sigmas : dict of str to float
+        Signed sigmas of each fitted value from its stated one.
+    contribution : dict of str to float
+        Each parameter's share of the chi-square reduction (linear: ``d_j g_j``, sums to 1).
+    """
+
+    fit: FitResult
+    criterion: float
+    values: dict[str, float]
+    sigmas: dict[str, float]
+    contribution: dict[str, float]
+
+
+def uncertainty_null(setting: Setting, obs: Observations, nominal: FitResult, spread: ParameterSpread,
+                     use_speed: bool) -> UncertaintyNull:
+    """Fit every uncertain parameter at once under its prior (MAP), through the full chain.
+
+    Starts from the linear MAP solution (clipped to the bounds), fits with the nominal estimator
+    bias, then refits once with the fitted model's own bias (like for like).
+    """
+    plant = setting.nominal
+    comps = tuple(Component.parameter_error(plant, n) for n in spread.names)
+    hyp = Hypothesis(comps)
+    r0 = residuals(obs, nominal.prediction, use_speed)
+    d = spread.linear_map(r0)
+    x0 = np.array([plant[n] + d[j] * spread.sigma[j] for j, n in enumerate(spread.names)])
+    lo = np.array([c.lower[0] for c in comps])
+    hi = np.array([c.upper[0] for c in comps])
+    x0 = np.clip(x0, lo, hi)
+    bias = nominal.extra.get("bias")
+    fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=x0, max_nfev=NULL_MAX_NFEV)
+    own = estimator_bias(setting, hyp.model(fit.x), obs)
+    refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x, max_nfev=NULL_MAX_NFEV)
+    refit.extra["bias"] = own
+    fit = refit if refit.chi2 + refit.prior <= fit.chi2 + fit.prior or not fit.feasible else fit
+    k = hyp.n_parameters
+    n = max(fit.n_obs, 1)
+    criterion = fit.bic - k * math.log(n) + spread.occam()
+    values = {name: float(v) for name, v in zip(spread.names, fit.x)}
+    sigmas = {name: float(sigmas_from_stated(plant, name, v) or 0.0) for name, v in values.items()}
+    g = -(spread.J.T @ r0)
+    parts = np.abs(d * g)
+    total = float(parts.sum()) or 1.0
+    contribution = {name: float(parts[j] / total) for j, name in enumerate(spread.names)}
+    return UncertaintyNull(fit, float(criterion), values, sigmas, contribution)
+
+
+def spread_shares(spread: ParameterSpread) -> dict[str, float]:
+    """Each parameter's share of the predicted spread (sum over observations of its squared
+    standardised one-sigma effect), largest first; sums to 1."""
+    power = np.sum(spread.J**2, axis=0)
+    total = float(power.sum()) or 1.0
+    order = np.argsort(-power)
+    return {spread.names[j]: float(power[j] / total) for j in order}
+
+
+def component_checks(setting: Setting, obs: Observations, fit: FitResult, spread: ParameterSpread | None,
+                     use_speed: bool) -> list[dict[str, Any]]:
+    """Per component of ``fit``: is it within the plant's stated parameter uncertainty?
+
+    A parameter error with a stated uncertainty is within when its value is at most
+    :data:`~refbike.diagnosis.prior.IMPLAUSIBLE_SIGMAS` from the stated one (else implausible:
+    re-measure it). Any other component is within when its signature (the standardised
+    residuals without it minus with it, the other components kept) leaves less than
+    :data:`WITHIN_CRITERION` beyond the parameter spread: the parameters could do what it does.
+
+    Returns
+    -------
+    list of dict
+        ``label``, ``within_parameter_uncertainty`` (bool), and ``sigmas`` (parameter errors
+        with a stated uncertainty) or ``beyond_spread`` / ``signature`` (chi-square units).
+    """
+    plant = setting.nominal
+    comps = fit.hypothesis.components
+    parts = fit.hypothesis.split(fit.x)
+    bias = fit.extra.get("bias")
+    out: list[dict[str, Any]] = []
+    r_fit = None
+    for j, (comp, values) in enumerate(zip(comps, parts)):
+        entry: dict[str, Any] = {"label": comp.label}
+        z = sigmas_from_stated(plant, comp.keys[0], float(values[0])) if comp.effect == "parameter_error" else None
+        if z is not None:
+            entry["sigmas"] = float(z)
+            entry["within_parameter_uncertainty"] = bool(abs(z) <= IMPLAUSIBLE_SIGMAS)
+        elif spread is not None:
+            if r_fit is None:
+                r_fit = residuals(obs, predict(setting, fit.hypothesis.model(fit.x), obs, bias), use_speed)
+            rest = Hypothesis(comps[:j] + comps[j + 1:])
+            x_rest = np.concatenate([np.asarray(p, dtype=float) for i, p in enumerate(parts) if i != j]) \
+                if len(comps) > 1 else np.zeros(0)
+            r_without = residuals(obs, predict(setting, rest.model(x_rest), obs, bias), use_speed)
+            s = r_without - r_fit
+            beyond = spread.whitened(s)
+            entry["signature"] = float(s @ s)
+            entry["beyond_spread"] = beyond
+            entry["within_parameter_uncertainty"] = bool(beyond < WITHIN_CRITERION)
+        else:
+            continue
+        out.append(entry)
+    return out
+
+
+def describe_value(plant: ParameterSet, name: str, value: float) -> str:
+    """``"IBxx = 1.9 kg m^2 instead of 1.64 (+0.4 sigma)"``."""
+    z = sigmas_from_stated(plant, name, value)
+    unit = UNITS.get(name, "")
+    tail = f" ({z:+.1f} sigma)" if z is not None and math.isfinite(z) else ""
+    return f"{name} = {value:.4g} {unit} instead of {plant[name]:.4g}{tail}".replace("  ", " ")
+
+
+def null_sentence(plant: ParameterSet, null: UncertaintyNull, shares: Mapping[str, float], nominal: FitResult,
+                  max_named: int = 3) -> tuple[str, list[str]]:
+    """The sentence of the ``within_parameter_uncertainty`` verdict and the parameters it names.
+
+    Names the parameters that account for most of what the null fit explains (at most
+    ``max_named``, until 90 % of it), with their fitted values in sigmas, and the parameter
+    whose re-measurement would shrink the predicted spread most.
+    """
+    named: list[str] = []
+    acc = 0.0
+    for name, c in sorted(null.contribution.items(), key=lambda kv: -kv[1]):
+        if len(named) == max_named or (named and acc >= 0.9):
+            break
+        named.append(name)
+        acc += c
+    before, after = nominal.errors, null.fit.errors
+    change = ", ".join(f"{k.replace('_', ' ')} {before[k]:.2f} -> {after[k]:.2f}" for k in sorted(after) if k in before)
+    values = "; ".join(describe_value(plant, n, null.values[n]) for n in named)
+    top = next(iter(shares), None)
+    remeasure = (f" Re-measuring {top} would shrink the predicted spread most (it carries {shares[top]:.0%} of it)."
+                 if top is not None else "")
+    return (f"The mismatch is within the plant's stated parameter uncertainty: {values} would account for what "
+            f"was seen ({change}), and no effect explains the recordings significantly better.{remeasure}", named)

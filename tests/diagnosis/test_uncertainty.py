@@ -1,0 +1,114 @@
+"""The plant's stated parameter uncertainty in the diagnosis: prior, bounds, spread, verdict (issue 19)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from refbike.diagnosis.effects import ParameterErrorEffect
+from refbike.diagnosis.fitting import Component, FitResult, Hypothesis, prior_rows, prior_terms, robust_chi2
+from refbike.diagnosis.prior import BOUND_SIGMAS, sigmas_from_stated, stated_sigma, uncertain_parameters
+from refbike.dynamics.parameters import ParameterSet
+
+
+def _without_uncertainty(plant: ParameterSet) -> ParameterSet:
+    return ParameterSet(dict(plant.values), name=plant.name)
+
+
+def test_stated_uncertainty_reads_as_one_sigma_per_side(thesis_plant) -> None:
+    # IBxx 1.64 [-0.64, +1.36]: 1.0 is one sigma below, 3.0 one sigma above
+    assert stated_sigma(thesis_plant, "IBxx") == pytest.approx((0.64, 1.36))
+    assert sigmas_from_stated(thesis_plant, "IBxx", 1.0) == pytest.approx(-1.0)
+    assert sigmas_from_stated(thesis_plant, "IBxx", 3.0) == pytest.approx(1.0)
+    assert sigmas_from_stated(thesis_plant, "IBxx", 1.64) == 0.0
+    bare = _without_uncertainty(thesis_plant)
+    assert stated_sigma(bare, "IBxx") is None and sigmas_from_stated(bare, "IBxx", 2.0) is None
+    assert uncertain_parameters(bare) == []
+    assert "g" not in uncertain_parameters(thesis_plant) and "IBxx" in uncertain_parameters(thesis_plant)
+
+
+def test_bounds_widen_to_the_prior_but_stay_as_today_without_uncertainty(thesis_plant) -> None:
+    lo, hi = ParameterErrorEffect.bounds_for(thesis_plant, "xB")
+    assert (lo, hi) == pytest.approx((0.462 - BOUND_SIGMAS * 0.05, 0.462 + BOUND_SIGMAS * 0.05))
+    assert hi > 0.462 + 2 * 0.05, "a value beyond 2 sigma must be reachable, or it can never be flagged"
+    bare = _without_uncertainty(thesis_plant)
+    assert ParameterErrorEffect.bounds_for(bare, "xB") == pytest.approx((0.7 * 0.462, 1.3 * 0.462))
+    assert ParameterErrorEffect.bounds_for(bare, "zB") == pytest.approx((1.3 * -0.698, 0.7 * -0.698))
+
+
+@pytest.mark.parametrize("value", [0.40, 0.462, 0.50, 0.55, 0.61])
+def test_prior_row_costs_exactly_z_squared_under_the_robust_loss(thesis_plant, value: float) -> None:
+    hyp = Hypothesis((Component.parameter_error(thesis_plant, "xB"),))
+    terms = prior_terms(thesis_plant, hyp)
+    assert terms == [(0, "xB")]
+    z = (value - 0.462) / 0.05
+    assert robust_chi2(prior_rows(thesis_plant, terms, [value])) == pytest.approx(z**2, rel=1e-9, abs=1e-12)
+    assert prior_terms(_without_uncertainty(thesis_plant), hyp) == []
+
+
+def test_localise_without_spread_is_unchanged_and_with_it_discounts(thesis_plant) -> None:
+    from refbike.diagnosis.localise import localise
+    from refbike.diagnosis.observations import Observations, WeaveObservation
+    from refbike.diagnosis.predict import Prediction
+
+    speeds = [2.0, 2.0, 3.0, 3.0, 4.0, 4.0]
+    weave = [WeaveObservation("sil", v, -2.0, 7.0 + 0.01 * i, 100, 0.1, "f") for i, v in enumerate(speeds)]
+    obs = Observations(weave=weave, bode=[], speed_true=np.array([]), speed_logged=np.array([]),
+                       scatter={"sigma": 0.1, "omega": 0.1, "bode_db": 0.25, "speed": 0.01})
+    n = len(weave)
+    pred = Prediction(np.full(n, -2.0), np.full(n, 7.6), np.zeros(0), np.zeros(0), np.zeros(0))
+    plain = localise(obs, pred)
+    (stmt,) = [s for s in plain if s["observable"] == "weave_imag"]
+    assert stmt["z"] == pytest.approx((np.mean([7.0, 7.01]) - 7.6) / (0.1 / math.sqrt(2)))
+    assert "z_with_uncertainty" not in stmt
+    # one parameter whose one sigma moves every omega by 0.5 rad/s: the 0.6 rad/s gap is ~1.2 sigma
+    moved = Prediction(np.full(n, -2.0), np.full(n, 8.1), np.zeros(0), np.zeros(0), np.zeros(0))
+    (with_spread,) = [s for s in localise(obs, pred, spread=[moved]) if s["observable"] == "weave_imag"]
+    assert with_spread["z"] == stmt["z"]
+    assert with_spread["parameter_spread"] == pytest.approx(0.5)
+    assert abs(with_spread["z_with_uncertainty"]) < 1.3 < 4 < abs(stmt["z"])
+
+
+def _fit(hyp: Hypothesis, bic: float, x: list[float]) -> FitResult:
+    from refbike.diagnosis.predict import Prediction
+    empty = Prediction(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    return FitResult(hyp, np.array(x), np.zeros((len(x), 2)), bic, bic, {}, empty)
+
+
+def test_verdict_rules(thesis_plant) -> None:
+    from refbike.diagnosis.effects import SteerViscousFriction
+    from refbike.diagnosis.report import _verdict
+    from refbike.diagnosis.uncertainty import UncertaintyNull
+
+    nominal = _fit(Hypothesis(()), 1000.0, [])
+    friction = _fit(Hypothesis((Component.of(SteerViscousFriction),)), 500.0, [0.3])
+    mismatch = [{"z": 8.0}]
+    # no stated uncertainty (no null): the contract's verdicts as before
+    assert _verdict(friction, None, nominal, mismatch) == "explained"
+    assert _verdict(_fit(Hypothesis(()), 995.0, []), None, nominal, []) == "no_significant_mismatch"
+    null_close = UncertaintyNull(nominal, 505.0, {}, {}, {})
+    null_far = UncertaintyNull(nominal, 700.0, {}, {}, {})
+    assert _verdict(friction, None, nominal, mismatch, null_close, []) == "within_parameter_uncertainty"
+    assert _verdict(friction, None, nominal, mismatch, null_far, []) == "explained"
+    # parameter errors only, each within 2 sigma: within, however the null's criterion came out
+    perr = _fit(Hypothesis((Component.parameter_error(thesis_plant, "xB"),)), 500.0, [0.5])
+    checks = [{"label": "parameter_error(xB)", "sigmas": 0.76, "within_parameter_uncertainty": True}]
+    assert _verdict(perr, None, nominal, mismatch, null_far, checks) == "within_parameter_uncertainty"
+    checks[0].update(sigmas=2.6, within_parameter_uncertainty=False)
+    assert _verdict(perr, None, nominal, mismatch, null_far, checks) == "explained"
+
+
+def test_explanation_flags_an_implausible_parameter(thesis_plant) -> None:
+    from refbike.diagnosis.predict import Setting
+    from refbike.diagnosis.report import explanation
+
+    setting = Setting(thesis_plant, {})
+    nominal = _fit(Hypothesis(()), 1000.0, [])
+    far = _fit(Hypothesis((Component.parameter_error(thesis_plant, "xB"),)), 500.0, [0.59])
+    near = _fit(Hypothesis((Component.parameter_error(thesis_plant, "xB"),)), 500.0, [0.55])
+    assert "implausible against the measured value: re-measure xB" in explanation(setting, far, nominal)
+    assert "implausible" not in explanation(setting, near, nominal)
+    bare = Setting(_without_uncertainty(thesis_plant), {})
+    assert "implausible" not in explanation(bare, far, nominal)
