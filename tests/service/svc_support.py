@@ -298,6 +298,32 @@ def confirmed_push(device: dict[str, Any], table: dict[str, Any]) -> dict[str, A
     return {"gain_table_id": table["id"], "confirm_device": device["name"], "confirm_table_hash": table["content_hash"][:12]}
 
 
+#: a diagnosis report (contract section 4) whose best model is a motor delivering 0.85 of the command
+MOTOR_REPORT: dict[str, Any] = {
+    "verdict": "explained", "mismatch": [],
+    "fit": {"nominal": {"weave_mm": 0.5}, "best": {"weave_mm": 0.1}},
+    "ranking": [{"label": "motor_torque_gain", "explanation": "the motor delivers 0.85 of the command",
+                 "delta_bic": -40.0, "error_before": 0.5, "error_after": 0.1, "errors": {},
+                 "effects": [{"effect": "motor_torque_gain", "parameters": {"k": 0.85}, "ci95": {"k": [0.8, 0.9]},
+                              "scope": "all"}]}],
+}
+
+
+def succeeded_run(env: Env, trial_ids: list[int], design_id: int, report: dict[str, Any] | None = None) -> int:
+    """A diagnosis run whose job is marked succeeded with ``report`` (default :data:`MOTOR_REPORT`), as
+    if the diagnosis had run: what follows a diagnosis is tested without waiting for one."""
+    from refbike.store.models import DiagnosisRun, Job
+
+    r = env.client.post("/api/diagnosis-runs", json={"trial_ids": trial_ids, "design_id": design_id}, headers=env.h("admin"))
+    assert r.status_code == 202, r.text
+    run_id = r.json()["id"]
+    with env.sessions()() as db:
+        job = db.get(Job, db.get(DiagnosisRun, run_id).job_id)
+        job.status, job.progress, job.result = "succeeded", 1.0, report if report is not None else MOTOR_REPORT
+        db.commit()
+    return run_id
+
+
 def seed_world(env: Env) -> dict[str, Any]:
     """One of each resource, made by the admin."""
     c, h = env.client, env.h("admin")
@@ -320,7 +346,8 @@ def seed_world(env: Env) -> dict[str, Any]:
     analysis = c.post(f"/api/trials/{trial['id']}/analyses", json={}, headers=h).json()
     run = c.post("/api/diagnosis-runs", json={"trial_ids": [trial["id"]], "design_id": design["id"]}, headers=h).json()
     job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bike["id"], "speeds": [4.0]}}, headers=h).json()
-    return {"bike": bike["id"], "design": design["id"], "table": table["id"], "design_table": design_table["id"],
+    done_run = succeeded_run(env, [trial["id"]], thesis_design["id"])
+    return {"done_run": done_run, "thesis_design": thesis_design["id"], "bike": bike["id"], "design": design["id"], "table": table["id"], "design_table": design_table["id"],
             "design_table_hash": design_table["content_hash"], "device": device["id"], "device_name": device["name"],
             "trial": trial["id"],
             "push": push["id"], "analysis": analysis["id"], "run": run["id"], "job": job["id"]}

@@ -74,3 +74,24 @@ def test_models_match_migrations(migrated_url: str) -> None:
     finally:
         engine.dispose()
     assert diff == []
+
+
+def test_0007_keeps_gain_tables_and_adds_their_compensation(db_url: str) -> None:
+    upgrade(db_url, "0006")
+    _exec(db_url,
+          "INSERT INTO users (id, username, password_hash, role, active, created_at) VALUES (1, 'ann', 'h', 'admin', true, '2026-01-01 00:00:00+00')",
+          "INSERT INTO gain_tables (id, name, content_hash, speeds, \"F_total\", \"G\", notes, created_at, created_by) "
+          "VALUES (1, 'plain', 'abc', '[1.0, 2.0]', '[[1,2,3,4],[5,6,7,8]]', '[[0,1],[0,1]]', 'n', '2026-01-01 00:00:00+00', 1)")
+    upgrade(db_url, "0007")
+    assert _rows(db_url, "SELECT id, name, content_hash, compensation, diagnosis_run_id FROM gain_tables") == [(1, "plain", "abc", None, None)]
+    _exec(db_url, "INSERT INTO trial_gain_tables (trial_id, gain_table_id, comment, created_at) "
+                  "SELECT 1, 1, '', '2026-01-01 00:00:00+00' WHERE 1 = 0")  # the table exists with its columns
+    assert "trial_gain_tables" in _tables(db_url)
+    downgrade(db_url, "0006")
+    assert "trial_gain_tables" not in _tables(db_url)
+    assert _rows(db_url, "SELECT id, name, content_hash FROM gain_tables") == [(1, "plain", "abc")]
+    engine = make_engine(db_url)
+    try:
+        assert "compensation" not in {c["name"] for c in inspect(engine).get_columns("gain_tables")}
+    finally:
+        engine.dispose()

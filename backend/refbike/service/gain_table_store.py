@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_serializer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -127,6 +127,11 @@ class CompensationBlock(Strict):
     motor_torque_gain: float | None = _bounded("motor_torque_gain", "applied / commanded fork torque")
     steer_viscous_friction: float | None = _bounded("steer_viscous_friction", "added back, N m s/rad")
     steer_coulomb_friction: CoulombBlock | None = None
+
+    @model_serializer(mode="wrap")
+    def _absent_is_identity(self, handler: Any) -> dict[str, Any]:
+        # the contract's form: an entry at its identity is absent, never null
+        return {k: v for k, v in handler(self).items() if v is not None}
 
     def contract(self) -> dict[str, Any]:
         """The block as the contract and the firmware image take it (absent entries left out)."""

@@ -14,7 +14,7 @@ from pydantic import BaseModel, Field, model_validator
 from refbike.service.fields import MAX_ID, Frequency, Id, SilIn, SolveAtIn, Speed, Strict
 
 __all__ = ["JOB_PARAMS", "MAX_DURATION_S", "SensitivityParams", "SensitivityOptions", "MatchSensitivityParams", "PushParams",
-           "AnalysisOptions", "AnalysisParams", "DiagnosisParams", "PerturbationIn", "RecordingIn", "RecordParams"]
+           "AnalysisOptions", "AnalysisParams", "DiagnosisParams", "ValidateParams", "CompensateParams", "PerturbationIn", "RecordingIn", "RecordParams"]
 
 #: longest recording when no duration is given (the ``record`` job then runs until stopped), s
 MAX_DURATION_S = 1800.0
@@ -74,7 +74,9 @@ class MatchSensitivityParams(Strict):
 class SafetyCheckIn(Strict):
     """One check of the safety gate, as the gate reported it."""
 
-    name: str = Field(max_length=64)
+    #: a compensated table's checks name the model they judge under (``stability under the diagnosed
+    #: model with motor_torque_gain.k at the low end of its 95 % interval (0.8)``)
+    name: str = Field(max_length=400)
     passed: bool
     message: str = Field(max_length=2000)
     value: float | None = None
@@ -83,7 +85,7 @@ class SafetyCheckIn(Strict):
 
 class SafetyReportIn(Strict):
     passed: bool
-    checks: list[SafetyCheckIn] = Field(max_length=32)
+    checks: list[SafetyCheckIn] = Field(max_length=128)
 
 
 class PushParams(Strict):
@@ -107,6 +109,21 @@ class DiagnosisParams(Strict):
     trial_ids: list[Id] = Field(min_length=1, max_length=1000)
     design_revision_id: Id
     sil: SilIn | None = None
+
+
+class ValidateParams(Strict):
+    """Check a diagnosis run's model against stored trials (``refbike.diagnosis.validate``)."""
+
+    run_id: Id
+    trial_ids: list[Id] = Field(min_length=1, max_length=1000)
+
+
+class CompensateParams(Strict):
+    """Design and store the compensated gain table of a diagnosis run."""
+
+    run_id: Id
+    name: str = Field(min_length=1, max_length=200)
+    notes: str = Field(default="", max_length=20000)
 
 
 class PerturbationIn(Strict):
@@ -151,4 +168,6 @@ JOB_PARAMS: dict[str, type[BaseModel]] = {
     "analysis": AnalysisParams,
     "diagnosis": DiagnosisParams,
     "record": RecordParams,
+    "validate": ValidateParams,
+    "compensate": CompensateParams,
 }

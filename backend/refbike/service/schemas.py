@@ -377,6 +377,55 @@ class DiagnosisOut(BaseModel):
     job: JobOut | None
 
 
+class EffectOut(BaseModel):
+    effect: str = Field(description="name in the effect vocabulary (contract section 4)")
+    parameters: dict[str, float] = Field(description="the fitted values, in the contract's units")
+    ci95: dict[str, list[float]] = Field(description="per parameter [low, high], the 95 % interval")
+    scope: str | None = Field(default=None, description="motor_torque_gain only: what the factor scales")
+
+
+class DiagnosedModelOut(BaseModel):
+    """The best model of a succeeded diagnosis run: what later steps (validate, compensate, the push gate) use."""
+
+    run_id: int
+    verdict: str
+    label: str
+    explanation: str
+    effects: list[EffectOut]
+    motor_scope: str
+    design_revision: dict[str, int] = Field(description="the design it was fitted against (design_id, version)")
+    plant_revision: dict[str, int] = Field(description="that design's plant (bicycle_id, version)")
+    sil: dict[str, float]
+    trial_ids: list[int] = Field(description="the trials it was fitted to")
+    fit: dict[str, Any] | None = Field(default=None, description="the report's fit block (nominal, best)")
+    delta_bic: float | None = None
+
+
+class ValidateIn(Strict):
+    trial_ids: list[Id] = Field(min_length=1, max_length=1000, description="stored trials to predict with the run's model")
+
+
+class CompensateIn(Strict):
+    name: str = Field(min_length=1, max_length=200, description="the new gain table's name")
+    notes: str = Field(default="", max_length=20000)
+
+
+class TrialGainTableIn(Strict):
+    gain_table_id: Id | None = Field(description="the table that was on the bike for this trial; null: none (SIL only)")
+    comment: str = Field(default="", max_length=2000)
+
+
+class TrialGainTableOut(BaseModel):
+    trial_id: int
+    gain_table_id: int | None
+    content_hash: str | None
+    compensated: bool
+    source: Literal["recorded", "tagged", "none"] = Field(
+        description="recorded: the bridge's provenance of a recorded trial; tagged: a person said so; none: unknown")
+    comment: str = ""
+    created_at: datetime | None = None
+
+
 class SensitivityJob(Strict):
     """Sensitivity of the open-loop weave eigenvalue to every parameter (quick, in the worker)."""
 

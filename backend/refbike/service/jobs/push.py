@@ -1,4 +1,8 @@
-"""The ``push`` job: stage, verify and activate a gain table on a device (``device_bridge.push``)."""
+"""The ``push`` job: stage, verify and activate a gain table on a device (``device_bridge.push``).
+
+A compensated table goes as table schema 2 (the rows, then its compensation block); a firmware
+that speaks only schema 1 refuses it at HELLO, and the push fails saying so.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +14,7 @@ from device_bridge.push import PushOutcome, push_table
 from device_bridge.table import DeviceImage
 from device_bridge.transport import SerialTransport
 from refbike.service.encoding import plain
+from refbike.service.gain_table_store import compensation_record
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
 from refbike.store.models import Device, Push, StoredGainTable, User, utcnow
 
@@ -26,9 +31,13 @@ def run(ctx: JobContext) -> dict[str, Any]:
         user = db.get(User, row.user_id) if row.user_id else None
         serial_url, who = device.serial_url, user.username if user else "refbike"
         speeds, F, G = table.speeds, table.F_total, table.G
+        block = compensation_record(table.compensation).block.contract() if table.compensation else None
     result: Any = None
     try:
-        image = DeviceImage(np.asarray(speeds), np.asarray(F), np.asarray(G))
+        if block is None:
+            image = DeviceImage(np.asarray(speeds), np.asarray(F), np.asarray(G))
+        else:  # table schema 2: the rows and the compensation block; a schema-1 firmware refuses it at HELLO
+            image = DeviceImage.from_contract({"speeds": speeds, "F_total": F, "G": G, "compensation": block})
         with SerialTransport(serial_url) as transport:
             result = push_table(transport, image, who=who, progress=lambda p: ctx.progress(0.05 + 0.9 * p.fraction, p.stage))
         outcome = {PushOutcome.ACTIVATED: "succeeded", PushOutcome.UNCONFIRMED: "unconfirmed"}.get(result.outcome, "failed")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from refbike.service.jobs import analysis, diagnosis, match_sensitivity, push, record, sensitivity
+from refbike.service.jobs import analysis, compensate, diagnosis, match_sensitivity, push, record, sensitivity, validate
 from refbike.service.jobs.context import JobFunction
 
 __all__ = ["JOB_KINDS"]
@@ -14,4 +14,6 @@ JOB_KINDS: dict[str, JobFunction] = {
     "analysis": analysis.run,
     "diagnosis": diagnosis.run,
     "record": record.run,
+    "validate": validate.run,
+    "compensate": compensate.run,
 }

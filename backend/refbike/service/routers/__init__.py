@@ -7,6 +7,7 @@ from refbike.service.routers import (
     design_theory,
     designs,
     devices,
+    diagnosis_runs,
     gain_tables,
     jobs,
     recordings,
@@ -18,4 +19,4 @@ from refbike.service.routers import (
 
 ROUTERS = [auth.router, users.router, bicycles.router, designs.router, gain_tables.router, devices.router,
            trials.router, jobs.router, design_preview.router, design_theory.router, trial_review.router, windows.router,
-           recordings.router]
+           recordings.router, diagnosis_runs.router]
