@@ -1,6 +1,9 @@
 """Blind-suite rates: N seeds per concealed effect, the share named and sized within 15 %.
 
-Run: ``.venv/bin/python bench/bench_blind.py [--workers W] [N_SEEDS [EFFECT ...]]`` (default 10 seeds
+Run: ``.venv/bin/python bench/bench_blind.py [--workers W] [--tier uncertainty [--scale F]] [N_SEEDS [EFFECT ...]]``
+(``--tier uncertainty``: every bicycle first drawn within F x its stated uncertainty, default F = 1,
+and concealed too; "none" then passes with ``within_parameter_uncertainty`` or
+``no_significant_mismatch`` and no named effect, issue 19). Default 10 seeds
 of every effect, seeds 100..; about 20 s per case on one core). ``BLIND_FIRST_SEED=200`` starts
 elsewhere, for fresh cases. With ``--workers W`` the cases run as tasks on a local Dask cluster of
 W worker processes (the cluster the sensitivity studies and the diagnosis use; 0: in this
@@ -22,20 +25,28 @@ from refbike.sensitivity.runner import open_client
 PLANT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sbw-thesis-2024" / "plant.json"
 
 
-def _timed_case(name: str, seed: int, nominal: ParameterSet) -> tuple[BlindResult, float]:
+def _timed_case(name: str, seed: int, nominal: ParameterSet, scale: float = 0.0) -> tuple[BlindResult, float]:
     t0 = time.perf_counter()
-    return blind_case(name, seed, nominal), time.perf_counter() - t0
+    return blind_case(name, seed, nominal, uncertainty_scale=scale), time.perf_counter() - t0
 
 
 def _line(name: str, seed: int, r: BlindResult, seconds: float) -> str:
     top = " + ".join(f"{e['effect']}{e['parameters']}" for e in r.top_effects)
     return (f"{name:26s} seed {seed}: {'ok  ' if r.passed else 'FAIL'} truth {r.truth_parameters} -> {r.verdict}: "
-            f"{top} (size error {r.magnitude_error:.1%}, {seconds:.0f} s)")
+            f"{top} (size error {r.magnitude_error:.1%}, {seconds:.0f} s)"
+            + (f" [bicycle drawn: {_drawn(r)}]" if r.drawn else ""))
+
+
+def _drawn(r: BlindResult) -> str:
+    return ", ".join(f"{k} {v:.4g}" for k, v in r.drawn.items())
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=0, help="Dask worker processes (0: in this process)")
+    parser.add_argument("--tier", choices=("standard", "uncertainty"), default="standard",
+                        help="uncertainty: each bicycle drawn within its stated uncertainty first")
+    parser.add_argument("--scale", type=float, default=1.0, help="uncertainty tier: share of the stated uncertainty drawn within")
     parser.add_argument("n_seeds", type=int, nargs="?", default=10)
     parser.add_argument("effects", nargs="*")
     args = parser.parse_args()
@@ -45,11 +56,12 @@ def main() -> None:
     if unknown:
         raise SystemExit(f"unknown effect(s) {unknown}; known: {', '.join(BLIND_CASES)}")
     first = int(os.environ.get("BLIND_FIRST_SEED", "100"))
+    scale = args.scale if args.tier == "uncertainty" else 0.0
     cases = [(name, seed) for name in names for seed in range(first, first + args.n_seeds)]
     t0 = time.perf_counter()
     if args.workers:
         with open_client(n_workers=args.workers) as client:
-            futures = [client.submit(_timed_case, name, seed, nominal, pure=False) for name, seed in cases]
+            futures = [client.submit(_timed_case, name, seed, nominal, scale, pure=False) for name, seed in cases]
             results = []
             for (name, seed), fut in zip(cases, futures):  # in order: the lines read as without workers
                 r, seconds = fut.result()
@@ -58,14 +70,16 @@ def main() -> None:
     else:
         results = []
         for name, seed in cases:
-            r, seconds = _timed_case(name, seed, nominal)
+            r, seconds = _timed_case(name, seed, nominal, scale)
             print(_line(name, seed, r, seconds), flush=True)
             results.append(r)
     elapsed = time.perf_counter() - t0
-    print("\nper effect: share passed (target >= 90 %)")
+    tier = f"uncertainty tier, bicycles drawn within {scale:g} x the stated uncertainty" if scale else "standard tier"
+    print(f"\nper effect: share passed (target >= 90 %; {tier})")
     for name in names:
         mine = [r for (n, _), r in zip(cases, results) if n == name]
-        print(f"  {name:26s} {sum(r.passed for r in mine) / len(mine):6.0%}")
+        verdicts = ", ".join(f"{v} {sum(r.verdict == v for r in mine)}" for v in sorted({r.verdict for r in mine}))
+        print(f"  {name:26s} {sum(r.passed for r in mine) / len(mine):6.0%}   ({verdicts})")
     print(f"{len(cases)} cases in {elapsed:.0f} s on {args.workers or 'no'} Dask worker(s), load {os.getloadavg()[0]:.1f}")
 
 

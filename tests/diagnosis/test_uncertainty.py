@@ -112,3 +112,48 @@ def test_explanation_flags_an_implausible_parameter(thesis_plant) -> None:
     assert "implausible" not in explanation(setting, near, nominal)
     bare = Setting(_without_uncertainty(thesis_plant), {})
     assert "implausible" not in explanation(bare, far, nominal)
+
+
+#: a quick blind case: four impulse speeds, three sine frequencies, four parameter errors on offer
+QUICK = {"impulse_speeds": (2.0, 3.0, 4.0, 5.0), "sine_frequencies": (1.0, 2.0, 3.0)}
+QUICK_PARAMETERS = ("IBxx", "IBzz", "IFyy", "IHzz")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, seed", [("none", 1), ("fork_encoder_scale", 2)])
+def test_uncertainty_tier_blind_case(thesis_plant, name: str, seed: int) -> None:
+    # a bicycle drawn within its stated uncertainty (IBxx alone anywhere in 1.0-3.0 kg m^2) and
+    # concealed: without an effect no effect is named; with one it is still named and sized.
+    # bench/bench_blind.py --tier uncertainty runs the statistics
+    from refbike.diagnosis.blind import QUIET_VERDICTS, blind_case
+
+    r = blind_case(name, seed, thesis_plant, uncertainty_scale=1.0, parameters=QUICK_PARAMETERS, generate=QUICK)
+    assert r.drawn and len(r.drawn) == len(uncertain_parameters(thesis_plant))
+    assert any(abs(sigmas_from_stated(thesis_plant, k, v)) > 0.3 for k, v in r.drawn.items())
+    if name == "none":
+        assert r.verdict in QUIET_VERDICTS, (r.verdict, r.top_effects)
+    assert r.passed, (r.verdict, r.top_effects, r.truth_parameters, r.magnitude_error)
+
+
+@pytest.mark.slow
+def test_a_plant_without_uncertainty_is_diagnosed_as_before(tmp_path, thesis_plant) -> None:
+    # no stated uncertainty: no prior, no null, no spread; the contract's verdicts only
+    from refbike.diagnosis.effects import ForkEncoderScale
+    from refbike.diagnosis.report import diagnose
+    from refbike.diagnosis.synthetic import generate_experiment
+    from refbike.trials.manifest import load_experiment
+
+    bare = _without_uncertainty(thesis_plant)
+    gen = generate_experiment(tmp_path, bare, [ForkEncoderScale(0.8)], seed=3, **QUICK)
+    report = diagnose(load_experiment(gen.manifest), parameters=QUICK_PARAMETERS)
+    assert "parameter_uncertainty" not in report
+    assert report["verdict"] in ("explained", "ambiguous")
+    assert all("z_with_uncertainty" not in m and "parameter_spread" not in m for m in report["mismatch"])
+    effects = [e for entry in report["ranking"] for e in entry["effects"]]
+    assert all("sigmas" not in e for e in effects)
+    for e in effects:  # parameter errors stay within today's +-30 % of nominal
+        if e["effect"] == "parameter_error":
+            (k, v), = e["parameters"].items()
+            assert abs(v / bare[k] - 1) <= 0.3 + 1e-9
+    top = {e["effect"]: e["parameters"] for e in report["ranking"][0]["effects"]}
+    assert top["fork_encoder_scale"]["s"] == pytest.approx(0.8, rel=0.15 * 0.2 / 0.8)
