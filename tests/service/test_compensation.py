@@ -219,3 +219,46 @@ def test_a_compensated_table_reaches_a_schema_2_bike_and_an_old_firmware_refuses
     assert float(active.table.compensation[4]) == pytest.approx(0.85, rel=1e-6)  # motor_torque_gain, float32 on the bike
     assert outcomes["old"]["outcome"] == "failed"
     assert "cannot run a compensation block" in outcomes["old"]["detail"], outcomes["old"]["detail"]
+
+
+# --- which table was on the bike ---------------------------------------------------------------
+def test_a_trial_is_tagged_with_its_table_and_a_recorded_trial_keeps_the_bridge_s_record(env: Env) -> None:
+    from refbike.store.models import StoredTrial
+
+    run = succeeded_run(env, [_trial(env)], _design(env))
+    out = _compensate(env, run)
+    uploaded, recorded = _trial(env, 5), _trial(env, 6)
+    h = env.h("reviewer")
+    assert env.client.get(f"/api/trials/{uploaded}/gain-table", headers=h).json()["source"] == "none"
+    r = env.client.put(f"/api/trials/{uploaded}/gain-table", json={"gain_table_id": out["gain_table_id"], "comment": "after push"}, headers=h)
+    assert r.status_code == 200, r.text
+    assert r.json() | {"created_at": None} == {"trial_id": uploaded, "gain_table_id": out["gain_table_id"], "content_hash": out["content_hash"],
+                                               "compensated": True, "source": "tagged", "comment": "after push", "created_at": None}
+    back = env.client.put(f"/api/trials/{uploaded}/gain-table", json={"gain_table_id": None}, headers=h).json()  # the newest wins
+    assert back["gain_table_id"] is None and back["compensated"] is False and back["source"] == "tagged"
+    for body, field in (({"gain_table_id": 999999}, "gain_table_id"), ({"gain_table_id": "1"}, "gain_table_id"),
+                        ({"gain_table_id": 1, "extra": 1}, "extra"), ({}, "gain_table_id"), ({"gain_table_id": None, "comment": "x" * 2001}, "comment")):
+        bad = env.client.put(f"/api/trials/{uploaded}/gain-table", json=body, headers=h)
+        assert bad.status_code == 422 and bad.json()["field"] == field, (body, bad.text)
+    assert env.client.put(f"/api/trials/{uploaded}/gain-table", json={"gain_table_id": None}, headers=env.h("viewer")).status_code == 403
+    with env.sessions()() as db:
+        t = db.get(StoredTrial, recorded)
+        t.meta = {**t.meta, "recording": {"gain_table_hash": out["content_hash"], "simulated": True}}
+        db.commit()
+    seen = env.client.get(f"/api/trials/{recorded}/gain-table", headers=h).json()
+    assert seen["source"] == "recorded" and seen["gain_table_id"] == out["gain_table_id"] and seen["compensated"] is True
+    r = env.client.put(f"/api/trials/{recorded}/gain-table", json={"gain_table_id": None}, headers=h)
+    assert r.status_code == 409 and "recorded through the bridge" in r.json()["detail"]
+
+
+@pytest.mark.skipif(not SHARED.exists(), reason="shared/data/sbw-thesis-2024 is not present")
+def test_review_markers_name_the_table_each_trial_ran_with(env: Env) -> None:
+    path = next(SHARED.glob("*/eigen_mm_sil6.5n2_10.8kph.log"))
+    tid = env.client.post("/api/trials", files={"file": (path.name, path.read_bytes())}, headers=env.h("reviewer")).json()["id"]
+    run = succeeded_run(env, [tid], _design(env))
+    out = _compensate(env, run)
+    before = env.client.get("/api/plots/review", params={"trial_ids": str(tid)}, headers=env.h("viewer")).json()
+    assert before["weave"] and all(m["gain_table_id"] is None and m["compensated"] is False for m in before["weave"])
+    env.client.put(f"/api/trials/{tid}/gain-table", json={"gain_table_id": out["gain_table_id"]}, headers=env.h("reviewer"))
+    after = env.client.get("/api/plots/review", params={"trial_ids": str(tid)}, headers=env.h("viewer")).json()
+    assert all(m["gain_table_id"] == out["gain_table_id"] and m["compensated"] is True for m in after["weave"])

@@ -124,6 +124,8 @@ ROUTES: list[tuple[str, str, set[str], Req | None]] = [
     ("GET", "/api/trials/{trial_id}/analyses", ALL, None),
     ("GET", "/api/analyses/{analysis_id}", ALL, None),
     ("GET", "/api/trials/{trial_id}/windows", ALL, None),
+    ("GET", "/api/trials/{trial_id}/gain-table", ALL, None),
+    ("PUT", "/api/trials/{trial_id}/gain-table", TRIALS, lambda e, w, r: {"json": {"gain_table_id": w["table"], "comment": r}}),
     ("PUT", "/api/trials/{trial_id}/windows", TRIALS, lambda e, w, r: {"json": {"windows": [[20, 220]], "comment": r}}),
     ("GET", "/api/jobs", ALL, None),
     ("POST", "/api/jobs", DESIGN, lambda e, w, r: {"json": {"kind": "sensitivity", "params": {"bicycle_id": w["bike"]}}}),

@@ -92,7 +92,7 @@ def model_document(run: DiagnosisRun) -> dict[str, Any]:
     """The diagnosed model of a succeeded run, as ``schemas.DiagnosedModelOut`` states it."""
     report = succeeded_report(run)
     dm = run_diagnosed_model(run)
-    best = report["ranking"][0] if report.get("verdict") != "no_significant_mismatch" else {}
+    best = report["ranking"][0] if dm.effects else {}  # no mismatch (or within the plant's uncertainty): the nominal model
     effects = []
     for e, ci in zip(dm.effects, dm.intervals, strict=True):
         entry: dict[str, Any] = {"effect": e.name, "parameters": {k: float(v) for k, v in e.parameters.items()},

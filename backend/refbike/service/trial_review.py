@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 from refbike.service.encoding import plain
 from refbike.service.errors import Invalid
 from refbike.service.trial_analysis import MAX_WINDOWS, cached_analysis, cached_recording, stored_windows, windows_out
+from refbike.service.trial_gain_table import trial_gain_tables
 from refbike.service.trial_store import get_trial
 from refbike.store.models import StoredTrial
 from refbike.trials.recording import Recording
@@ -96,6 +97,7 @@ def review_markers(db: Session, trial_ids: Sequence[int] | None, method: str) ->
     rows = ([get_trial(db, i) for i in trial_ids] if trial_ids
             else list(db.scalars(select(StoredTrial).where(StoredTrial.archived_at.is_(None)).order_by(StoredTrial.id))))
     weave, bode, skipped = [], [], []
+    tables = trial_gain_tables(db, rows)
     for trial in rows:
         if trial.kind not in ("impulse", "sine"):
             skipped.append({"trial_id": trial.id, "filename": trial.filename, "reason": "trial kind unknown"})
@@ -107,8 +109,10 @@ def review_markers(db: Session, trial_ids: Sequence[int] | None, method: str) ->
             continue
         # recorded from the simulated bike (the recording job notes it): the pages mark these apart from real trials
         simulated = ((trial.meta or {}).get("recording") or {}).get("simulated") is True
+        # the table on the bike (recorded or tagged): the page sets plain and compensated tables side by side
+        table = tables[trial.id]
         base = {"trial_id": trial.id, "filename": trial.filename, "controller": trial.controller, "speed_mps": trial.speed_mps,
-                "simulated": simulated}
+                "simulated": simulated, "gain_table_id": table["gain_table_id"], "compensated": table["compensated"]}
         for e in doc.get("weave", []):
             weave.append({**base, "sigma": e["sigma"], "omega": e["omega"], "window": e["window"], "accepted": e.get("accepted", True)})
         for e in doc.get("bode", []):

@@ -14,8 +14,21 @@ from refbike.service.heavy import run_heavy
 from refbike.service.job_params import AnalysisParams
 from refbike.service.job_queue import submit_job
 from refbike.service.problems import Problem
-from refbike.service.schemas import AnalysisIn, AnalysisOut, ArchiveIn, IdPath, ReviewIn, ReviewOut, TrialEventOut, TrialOut, TrialPatch
+from refbike.service.schemas import (
+    AnalysisIn,
+    AnalysisOut,
+    ArchiveIn,
+    IdPath,
+    ReviewIn,
+    ReviewOut,
+    TrialEventOut,
+    TrialGainTableIn,
+    TrialGainTableOut,
+    TrialOut,
+    TrialPatch,
+)
 from refbike.service.serializers import analysis_out, review_out, trial_out
+from refbike.service.trial_gain_table import tag_trial, trial_gain_table
 from refbike.service.trial_store import archive_trial, edit_trial, store_trial, trial_history
 from refbike.service.trial_store import get_trial as load_trial
 from refbike.store.models import Analysis, StoredTrial, TrialReview
@@ -127,3 +140,16 @@ def get_analysis(analysis_id: IdPath, _: Reader, db: SessionDep) -> dict:
     if row is None:
         raise NotFound(f"no analysis {analysis_id}", "analysis_id")
     return analysis_out(row)
+
+
+@router.get("/trials/{trial_id}/gain-table", response_model=TrialGainTableOut,
+            summary="The gain table that was on the bike for the trial: as the bridge recorded it, or as a person tagged it")
+def get_trial_gain_table(trial_id: IdPath, _: Reader, db: SessionDep) -> dict:
+    return trial_gain_table(db, trial_id)
+
+
+@router.put("/trials/{trial_id}/gain-table", response_model=TrialGainTableOut,
+            summary="Tag an uploaded trial with the gain table that was on the bike (null: none); a recorded trial keeps "
+                    "the bridge's record (409)")
+def put_trial_gain_table(trial_id: IdPath, body: TrialGainTableIn, user: TrialsUser, db: SessionDep) -> dict:
+    return tag_trial(db, trial_id, body.gain_table_id, body.comment, user.id)
