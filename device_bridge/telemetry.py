@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,8 @@ from refbike.trials.teensy_log import parse_teensy_row
 from refbike.trials.teensy_writer import TeensyLogWriter
 
 __all__ = ["FramedTelemetryRecorder", "CsvStreamRecorder"]
+
+_PUMP_YIELD_S = 0.0005  # pause between the recorder's reads, s
 
 
 class FramedTelemetryRecorder:
@@ -72,6 +75,10 @@ class FramedTelemetryRecorder:
             except LinkError as exc:
                 self.error = exc
                 return
+            # let a request waiting for the transport's lock have it: a lock released and taken
+            # straight back is rarely handed over, and a PERTURB or SET_CONTROLLER sent while
+            # recording then waited seconds (frames queue in the OS buffer meanwhile, none is lost)
+            time.sleep(_PUMP_YIELD_S)
 
     def _on_message(self, message: Message) -> None:
         if isinstance(message, Telemetry) and self.writer is not None:
