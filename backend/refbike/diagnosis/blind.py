@@ -39,8 +39,10 @@ __all__ = ["BLIND_CASES", "BlindResult", "blind_case", "draw_effect", "draw_bicy
 
 #: the verdicts that name no effect
 QUIET_VERDICTS = ("no_significant_mismatch", "within_parameter_uncertainty")
-#: bicycles drawn before a blind case gives up on finding one the trials can be recorded on
-MAX_DRAWS = 20
+#: bicycles drawn before a blind case gives up on finding one the trials can be recorded on (the
+#: thesis bicycle's stated ranges hold about 1 feasible bicycle in 6: its front assembly's inertia
+#: tensor often stops being positive definite within them)
+MAX_DRAWS = 200
 
 #: per effect: parameter -> detectable range drawn from (contract units; parameter errors: factors on
 #: the nominal value); "none" conceals nothing

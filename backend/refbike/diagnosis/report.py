@@ -240,6 +240,7 @@ def _uncertainty_block(setting: Setting, spread: ParameterSpread, null: Uncertai
         "null": {"delta_bic": float(null.criterion - nominal.bic), "values": null.values, "sigmas": null.sigmas,
                  "errors": null.fit.errors, "feasible": bool(null.fit.feasible), "named": named},
         "winner_vs_null_delta_bic": float(winner.bic - null.criterion),
+        "occam": spread.occam(),
         "components": checks,
         "re_measure": top,
         "sentence": sentence.strip(),
@@ -313,7 +314,7 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
     null = checks = None
     if spread is not None:
         runner.step(0.93, "fitting the plant's parameters within their stated uncertainty")
-        null = uncertainty_null(setting, obs, nominal, spread, use_speed)
+        null = uncertainty_null(setting, obs, nominal, spread, use_speed, starts=found.ranked)
         checks = component_checks(setting, obs, winner, spread, use_speed)
     runner.step(0.95, "checking the winner on held-out trials")
     runner_up = _alternative(winner, found.leaders[1:])

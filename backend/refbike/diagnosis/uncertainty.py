@@ -16,11 +16,13 @@ gives with many more predictions, and the nonlinear part is taken care of where 
 refitting (:func:`uncertainty_null` fits the parameters themselves, MAP, through the full chain).
 
 - :func:`uncertainty_null`: the null hypothesis "nominal within its stated uncertainty": every
-  uncertain parameter fitted at once with its Gaussian prior. Its criterion is
-  ``chi2 + prior + ln det(I + J'J)``, the Laplace approximation of -2 ln evidence (the Occam
-  factor of a parameter the data determine well is about ln n, as in BIC; one they do not
-  determine costs nearly nothing, since its measured value already pins it down), so it ranks
-  against the hypotheses' BIC.
+  uncertain parameter fitted at once with its Gaussian prior. Its criterion is ``chi2 + prior``
+  (the best the stated uncertainty allows, profiled): the parameters are not free parameters a
+  finding proposes but nuisances with a known spread, so they pay no ``k ln n``; a hypothesis
+  must beat this by the search's strong-evidence margin, its own free parameters paying
+  ``k ln n`` in its BIC, before it counts as a finding. (The Laplace evidence would add
+  ``ln det(I + J'J)``, reported as ``occam``: with it, one parameter error at 2 sigma beat the
+  whole stated spread on bicycles drawn within it, a false "re-measure" alarm.)
 - :func:`component_checks`: per component of a model, whether what it does to the predictions
   lies within the spread (``s' (I + J J')^-1 s`` below :data:`WITHIN_CRITERION`, ``s`` the
   component's signature) or, for a parameter error, whether its value is within
@@ -44,7 +46,7 @@ from numpy.typing import NDArray
 from refbike.dynamics.parameters import UNITS, ParameterSet
 
 from .effects import ParameterErrorEffect
-from .fitting import Component, FitResult, Hypothesis, fit_hypothesis, residuals
+from .fitting import Component, FitResult, Hypothesis, fit_hypothesis, prior_rows, prior_terms, residuals, robust_chi2
 from .observations import Observations
 from .predict import Prediction, Setting, estimator_bias, predict
 from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma, symmetric_sigma, uncertain_parameters
@@ -178,13 +180,14 @@ class UncertaintyNull:
     fit : FitResult
         The joint MAP fit (a hypothesis of one parameter error per uncertain parameter).
     criterion : float
-        ``chi2 + prior + ln det(I + J'J)``: comparable with a hypothesis's BIC.
+        ``chi2 + prior`` of the fit: what a hypothesis's BIC must beat.
     values : dict of str to float
         Fitted values (SI units).
     sigmas : dict of str to float
         Signed sigmas of each fitted value from its stated one.
     contribution : dict of str to float
-        Each parameter's share of the chi-square reduction (linear: ``d_j g_j``, sums to 1).
+        Each parameter's share of what the fit explains (``|d_j g_j|`` normalised, ``d_j`` its
+        fitted step in sigmas, ``g = -J' r0`` the residuals' pull on it).
     """
 
     fit: FitResult
@@ -195,34 +198,50 @@ class UncertaintyNull:
 
 
 def uncertainty_null(setting: Setting, obs: Observations, nominal: FitResult, spread: ParameterSpread,
-                     use_speed: bool) -> UncertaintyNull:
+                     use_speed: bool, starts: Sequence[FitResult] = ()) -> UncertaintyNull:
     """Fit every uncertain parameter at once under its prior (MAP), through the full chain.
 
-    Starts from the linear MAP solution (clipped to the bounds), fits with the nominal estimator
-    bias, then refits once with the fitted model's own bias (like for like).
+    Starts from the best (criterion) of the linear MAP solution and of each fit in ``starts``
+    made of parameter errors only (its values, the other parameters at the linear solution), so
+    the null is never worse than a parameter-only hypothesis the search met; fits with the
+    nominal estimator bias, then refits once with the fitted model's own bias (like for like).
     """
     plant = setting.nominal
     comps = tuple(Component.parameter_error(plant, n) for n in spread.names)
     hyp = Hypothesis(comps)
     r0 = residuals(obs, nominal.prediction, use_speed)
     d = spread.linear_map(r0)
-    x0 = np.array([plant[n] + d[j] * spread.sigma[j] for j, n in enumerate(spread.names)])
     lo = np.array([c.lower[0] for c in comps])
     hi = np.array([c.upper[0] for c in comps])
-    x0 = np.clip(x0, lo, hi)
+    linear = np.clip(np.array([plant[n] + d[j] * spread.sigma[j] for j, n in enumerate(spread.names)]), lo, hi)
     bias = nominal.extra.get("bias")
+    candidates = [linear]
+    index = {n: j for j, n in enumerate(spread.names)}
+    for f in starts:
+        keys = [c.keys[0] for c in f.hypothesis.components]
+        if f.hypothesis.components and all(c.effect == "parameter_error" and c.keys[0] in index
+                                           for c in f.hypothesis.components):
+            x = linear.copy()
+            for key, value in zip(keys, f.x):
+                x[index[key]] = float(np.clip(value, lo[index[key]], hi[index[key]]))
+            candidates.append(x)
+
+    def cost(x: NDArray[np.float64]) -> float:
+        r = residuals(obs, predict(setting, hyp.model(x), obs, bias), use_speed)
+        return robust_chi2(r) + robust_chi2(prior_rows(plant, prior_terms(plant, hyp), x))
+
+    x0 = min(candidates, key=cost) if len(candidates) > 1 else linear
     fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=x0, max_nfev=NULL_MAX_NFEV)
     own = estimator_bias(setting, hyp.model(fit.x), obs)
     refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x, max_nfev=NULL_MAX_NFEV)
     refit.extra["bias"] = own
     fit = refit if refit.chi2 + refit.prior <= fit.chi2 + fit.prior or not fit.feasible else fit
-    k = hyp.n_parameters
-    n = max(fit.n_obs, 1)
-    criterion = fit.bic - k * math.log(n) + spread.occam()
+    criterion = fit.chi2 + fit.prior
     values = {name: float(v) for name, v in zip(spread.names, fit.x)}
     sigmas = {name: float(sigmas_from_stated(plant, name, v) or 0.0) for name, v in values.items()}
     g = -(spread.J.T @ r0)
-    parts = np.abs(d * g)
+    fitted = np.array([(values[n] - plant[n]) / spread.sigma[j] for j, n in enumerate(spread.names)])
+    parts = np.abs(fitted * g)
     total = float(parts.sum()) or 1.0
     contribution = {name: float(parts[j] / total) for j, name in enumerate(spread.names)}
     return UncertaintyNull(fit, float(criterion), values, sigmas, contribution)
