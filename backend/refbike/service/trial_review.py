@@ -112,7 +112,8 @@ def review_markers(db: Session, trial_ids: Sequence[int] | None, method: str) ->
         # the table on the bike (recorded or tagged): the page sets plain and compensated tables side by side
         table = tables[trial.id]
         base = {"trial_id": trial.id, "filename": trial.filename, "controller": trial.controller, "speed_mps": trial.speed_mps,
-                "simulated": simulated, "gain_table_id": table["gain_table_id"], "compensated": table["compensated"]}
+                "simulated": simulated, "gain_table_id": table["gain_table_id"], "compensated": table["compensated"],
+                "gain_table_source": table["source"]}
         for e in doc.get("weave", []):
             weave.append({**base, "sigma": e["sigma"], "omega": e["omega"], "window": e["window"], "accepted": e.get("accepted", True)})
         for e in doc.get("bode", []):

@@ -1,6 +1,6 @@
 // Diagnosis: where the mismatch is, the ranked explanations in words, and before/after plots.
 import { api, waitForJob } from "../api.js";
-import { h, field, table, errorBox, plot, plotDiv, fmt, progressWords, csv, download } from "../ui.js";
+import { h, field, table, errorBox, plot, plotDiv, fmt, progressWords, csv, download, COLORS } from "../ui.js";
 import { jobErrorText, stageWords, effectWords, explanationWords, words, band, THEORY_WORDS, theoryNote } from "../words.js";
 import { provenance, provenanceOf } from "../trials-common.js";
 
@@ -130,6 +130,133 @@ async function drawReport(box, run, trials, query) {
   await plot(rp, [{ type: "bar", orientation: "h", name: "after", y: names, x: rk.map((e) => e.error_after), marker: { color: "#17733a" }, meta: { series: "after" } },
     { type: "scatter", mode: "markers", name: "before", y: names, x: rk.map((e) => e.error_before), marker: { color: "#d97706", size: 10, symbol: "line-ns-open" }, meta: { series: "before" } }],
   { height: 110 + rk.length * (17 * lines + 12), yaxis: { autorange: "reversed", automargin: true, tickfont: { size: 12 } }, xaxis: { title: { text: "mean normalised error" } }, margin: { l: 20, r: 20, t: 20, b: 40 } });
+  if (job.status === "succeeded") await closeTheLoop(box, run, trials);
+}
+
+// --- after the diagnosis: the compensated table, and the model checked against other trials ------
+const hash12 = (x) => (x ? String(x).slice(0, 12) : "–");
+const pct = (x) => (x === null || x === undefined ? "–" : `${fmt(100 * x, 3)} %`);
+
+// The contract's compensation block in words (entries absent are the identity).
+export function blockWords(b) {
+  const out = [];
+  if (!b) return out;
+  if (b.fork_encoder_scale !== undefined) out.push(`fork encoder reading divided by ${fmt(b.fork_encoder_scale)}`);
+  if (b.lean_rate_gyro_scale !== undefined) out.push(`lean-rate gyro reading divided by ${fmt(b.lean_rate_gyro_scale)}`);
+  if (b.speed_sensor) out.push(`speed corrected for a sensor reading ${fmt(b.speed_sensor.slope)} v ${b.speed_sensor.offset < 0 ? "−" : "+"} ${fmt(Math.abs(b.speed_sensor.offset))} m/s`);
+  if (b.motor_torque_gain !== undefined) out.push(`motor torque command divided by ${fmt(b.motor_torque_gain)}`);
+  if (b.steer_viscous_friction !== undefined) out.push(`viscous steer friction ${fmt(b.steer_viscous_friction)} N m s/rad added back`);
+  if (b.steer_coulomb_friction) out.push(`Coulomb friction ${fmt(b.steer_coulomb_friction.tau)} N m cancelled (tanh width ${fmt(b.steer_coulomb_friction.width)} rad/s)`);
+  return out;
+}
+
+async function closeTheLoop(box, run, trials) {
+  let model;
+  try { model = await api(`/diagnosis-runs/${run.id}/model`); } catch (err) {
+    box.append(h("div", { class: "panel", id: "diag-compensation" }, h("h2", {}, "Compensated gains"), errorBox(err))); return;
+  }
+  const [tables, validations] = await Promise.all([api(`/diagnosis-runs/${run.id}/gain-tables`), api(`/diagnosis-runs/${run.id}/validations`)]);
+  const effects = model.effects.length ? model.effects.map((e) => `${effectWords(e.effect)} (${Object.entries(e.parameters).map(([k, v]) => `${k} ${fmt(v)}, 95 % ${fmt(e.ci95[k]?.[0])}–${fmt(e.ci95[k]?.[1])}`).join("; ")})`).join(", ")
+    : "none: the nominal model (nothing to compensate)";
+  const name = h("input", { id: "diag-comp-name", value: `compensated for run ${run.id}`, size: 28, maxlength: 200 });
+  const btn = h("button", { type: "button", id: "diag-compensate" }, "Compensate");
+  const bar = h("progress", { id: "diag-comp-progress", max: "100", value: "0", "aria-label": "compensation progress" });
+  const stat = h("span", { id: "diag-comp-status", "aria-live": "polite" });
+  const out = h("div", { id: "diag-comp-result" });
+  box.append(h("div", { class: "panel", id: "diag-compensation" }, h("h2", {}, "Compensated gains"),
+    h("p", { id: "diag-model" }, `The diagnosed model (design ${model.design_revision.design_id} v${model.design_revision.version}, plant ${model.plant_revision.bicycle_id} v${model.plant_revision.version}, ${model.trial_ids.length} trials): ${effects}.`),
+    h("p", { class: "muted" }, "Compensate designs a gain table for the bike as diagnosed — sensor and motor errors inverted, friction cancelled, the rest re-designed against the 100 Hz loop — so that its weave comes as close as it can to the reference + SIL. It is stored as a new gain table tied to this run; the safety gate judges it under the nominal and the diagnosed model before any push."),
+    h("div", { class: "row no-print" }, field("New table's name", name), btn, bar, stat), out));
+  btn.addEventListener("click", async () => {
+    btn.disabled = true; stat.textContent = "queued";
+    try {
+      const job = await api(`/diagnosis-runs/${run.id}/compensations`, { method: "POST", body: { name: name.value.trim() || `compensated for run ${run.id}` } });
+      const done = await waitForJob(job.id, (j) => { const p = progressWords(j); bar.value = p.percent; stat.textContent = p.text; }, { interval: 500 });
+      if (done.status !== "succeeded") { stat.replaceChildren(errorBox(`The compensation ${done.status}: ${jobErrorText(done)}`)); btn.disabled = false; return; }
+      bar.value = 100;
+      stat.replaceChildren(h("span", { class: "ok" }, done.result.created ? `stored as table ${done.result.gain_table_id}` : `the same table is already stored (${done.result.gain_table_id})`));
+      await drawCompensation(out, await api(`/gain-tables/${done.result.gain_table_id}`));
+    } catch (err) { stat.replaceChildren(errorBox(err)); }
+    btn.disabled = false;
+  });
+  if (tables.length) await drawCompensation(out, tables.at(-1));
+  box.append(validationPanel(run, trials, validations));
+}
+
+async function drawCompensation(out, table) {
+  const c = table.compensation || {};
+  const p = c.predicted || { speeds: [] };
+  const block = blockWords(c.block);
+  const sigma = plotDiv("diag-comp-sigma", "Predicted weave damping against speed: reference + SIL, the diagnosed bike with the plain and with the compensated table");
+  const omega = plotDiv("diag-comp-omega", "Predicted weave frequency against speed: reference + SIL, the diagnosed bike with the plain and with the compensated table");
+  const rows = p.speeds.map((v, i) => ({ v, plain: p.error_plain[i], comp: p.error_compensated[i] }));
+  out.replaceChildren(
+    h("p", { id: "diag-comp-table" }, `Table ${table.id} “${table.name}” (sha256 `, h("code", {}, hash12(table.content_hash)), `, ${table.speeds.length} rows). The firmware runs it with: `,
+      block.length ? block.join("; ") : "no compensation entries (the gains alone are re-designed)", "."),
+    h("h3", {}, "Predicted weave (matching on) before and after"), sigma, omega,
+    h("details", {}, h("summary", {}, "Weave error against reference + SIL per speed"), table_([{ label: "Speed (m/s)", num: true, render: (r) => fmt(r.v, 3) },
+      { label: "Plain table", num: true, render: (r) => pct(r.plain) }, { label: "Compensated table", num: true, render: (r) => pct(r.comp) }], rows, "diag-comp-errors")),
+    h("h3", {}, "What remains uncompensable"),
+    c.uncompensable?.length ? h("ul", { id: "diag-uncompensable" }, c.uncompensable.map((u) => h("li", {}, effectWordsIn(u))))
+      : h("p", { id: "diag-uncompensable" }, "Nothing: every effect found is inverted or cancelled by the block."),
+    c.notes?.length ? h("details", {}, h("summary", {}, "How each effect was handled"), h("ul", { id: "diag-comp-notes" }, c.notes.map((n) => h("li", {}, n)))) : null,
+    h("p", {}, h("a", { id: "diag-comp-link", href: `#/gains?table=${table.id}` }, `Go to table ${table.id} on the gains page to push it →`)));
+  const SERIES = [["reference_sil", "reference + SIL (the target)", COLORS.reference_sil, "solid"], ["plain", "diagnosed bike, plain table", COLORS.off, "dash"],
+    ["compensated", "diagnosed bike, compensated table", COLORS.on, "solid"]];
+  for (const [div, idx, unit] of [[sigma, 0, "σ (1/s)"], [omega, 1, "ω (rad/s)"]]) {
+    await plot(div, SERIES.map(([key, label, color, dash]) => ({ type: "scatter", mode: "lines+markers", name: label, x: p.speeds, y: p[key].map((z) => (z ? z[idx] : null)),
+      // the target drawn wide and pale underneath, so a compensated line lying on it still shows it
+      line: key === "reference_sil" ? { color, width: 7 } : { color, dash, width: 2 }, opacity: key === "reference_sil" ? 0.35 : 1,
+      marker: { size: key === "reference_sil" ? 1 : 5, color }, meta: { series: key, part: idx ? "imag" : "real" },
+      hovertemplate: `${label}<br>v %{x:.2f} m/s<br>${idx ? "ω %{y:.3f} rad/s" : "σ %{y:.3f} 1/s"}<extra></extra>` })),
+    { xaxis: { title: { text: "speed (m/s)" } }, yaxis: { title: { text: unit } }, height: 330 });
+  }
+}
+
+const effectWordsIn = (sentence) => String(sentence).replace(/^(\w+)( \()/, (_, name, rest) => `${capital(effectWords(name))}${rest}`);
+const table_ = (cols, rows, id) => { const t = table(cols, rows); t.id = id; return t; };
+
+// "Check against trials": the run's model predicting other trials, beside the nominal model.
+function validationPanel(run, trials, validations) {
+  const usable = trials.filter((t) => !unusable(t));
+  const boxes = usable.map((t) => h("input", { type: "checkbox", value: t.id, id: `diag-val-trial-${t.id}`, checked: !run.trial_ids.includes(t.id) }));
+  const btn = h("button", { type: "button", id: "diag-validate", disabled: !usable.length }, "Check against trials");
+  const bar = h("progress", { id: "diag-val-progress", max: "100", value: "0", "aria-label": "validation progress" });
+  const stat = h("span", { id: "diag-val-status", "aria-live": "polite" });
+  const out = h("div", { id: "diag-val-result" });
+  const panel = h("div", { class: "panel", id: "diag-validation" }, h("h2", {}, "Check the model against trials"),
+    h("p", { class: "muted" }, "Predict other trials with this run's model and with the nominal one: a model that explains the bike predicts trials it was not fitted to better than the nominal model does. Ticked: the trials the run did not use."),
+    usable.length ? h("div", { class: "scroll" }, h("table", { class: "compact", id: "diag-val-trials" }, h("tbody", {}, usable.map((t, i) => h("tr", {},
+      h("td", {}, boxes[i]), h("td", {}, h("label", { for: boxes[i].id }, t.filename)), h("td", {}, trialKind(t)), h("td", { class: "num" }, fmt(t.speed_mps)),
+      h("td", { class: "muted small" }, run.trial_ids.includes(t.id) ? "fitted on" : "")))))) : h("p", { class: "muted" }, "No usable trials."),
+    h("div", { class: "row no-print" }, btn, bar, stat), out);
+  btn.addEventListener("click", async () => {
+    const ids = boxes.filter((b) => b.checked).map((b) => Number(b.value));
+    if (!ids.length) { stat.replaceChildren(errorBox("Tick at least one trial.")); return; }
+    btn.disabled = true; stat.textContent = "queued";
+    try {
+      const job = await api(`/diagnosis-runs/${run.id}/validations`, { method: "POST", body: { trial_ids: ids } });
+      const done = await waitForJob(job.id, (j) => { const p = progressWords(j); bar.value = p.percent; stat.textContent = p.text; }, { interval: 500 });
+      bar.value = 100;
+      if (done.status === "succeeded") { stat.replaceChildren(h("span", { class: "ok" }, "done")); drawValidation(out, done); }
+      else stat.replaceChildren(errorBox(`The check ${done.status}: ${jobErrorText(done)}`));
+    } catch (err) { stat.replaceChildren(errorBox(err)); }
+    btn.disabled = false;
+  });
+  const last = validations.find((j) => j.status === "succeeded");
+  if (last) drawValidation(out, last);
+  return panel;
+}
+
+function drawValidation(out, job) {
+  const r = job.result;
+  const keys = Object.keys(r.fit?.nominal || {});
+  const rows = keys.map((k) => ({ k, n: r.fit.nominal[k], b: r.fit.best[k] }));
+  out.replaceChildren(h("p", { id: "diag-val-summary" }, `Job ${job.id}: ${r.trial_ids.length} trials (${r.observations.weave} weave and ${r.observations.bode} Bode observations). The diagnosed model `,
+    h("span", { class: `badge ${r.improves ? "ok" : "warn"}` }, r.improves ? "predicts them better" : "does not predict every measure better"), " than the nominal model."),
+  table_([{ label: "Measure", render: (x) => explanationWords(words(x.k)) }, { label: "Nominal model", num: true, render: (x) => fmt(x.n, 4) },
+    { label: "Diagnosed model", num: true, render: (x) => fmt(x.b, 4) },
+    { label: "", render: (x) => (x.n === null || x.b === null ? "" : h("span", { class: x.b < x.n ? "ok" : "warn" }, x.b < x.n ? "better" : "not better")) }], rows, "diag-val-fit"));
 }
 
 const capital = (t) => (t ? t[0].toUpperCase() + t.slice(1) : t);

@@ -16,6 +16,26 @@ export function safetyTable(report, id) {
       { label: "Detail", render: (c) => h("span", { class: "muted small" }, c.message) }], report.checks || []));
 }
 
+// A compensated table's block (what the firmware runs beside the gains) and the run it came from.
+function compensationPanel(t) {
+  const c = t.compensation;
+  const b = c.block || {};
+  const rows = [];
+  const add = (name, value, unit) => rows.push({ name, value, unit });
+  if (b.fork_encoder_scale !== undefined) add("fork encoder scale (the law divides by it)", b.fork_encoder_scale, "–");
+  if (b.lean_rate_gyro_scale !== undefined) add("lean-rate gyro scale (the law divides by it)", b.lean_rate_gyro_scale, "–");
+  if (b.speed_sensor) { add("speed sensor slope", b.speed_sensor.slope, "–"); add("speed sensor offset", b.speed_sensor.offset, "m/s"); }
+  if (b.motor_torque_gain !== undefined) add("motor torque gain (the law divides by it)", b.motor_torque_gain, "–");
+  if (b.steer_viscous_friction !== undefined) add("viscous steer friction added back", b.steer_viscous_friction, "N m s/rad");
+  if (b.steer_coulomb_friction) { add("Coulomb friction cancelled", b.steer_coulomb_friction.tau, "N m"); add("its tanh width", b.steer_coulomb_friction.width, "rad/s"); }
+  return h("div", { class: "panel", id: "gains-compensation" }, h("h2", {}, "Compensation block"),
+    h("p", {}, "Designed from ", h("a", { id: "gains-run-link", href: `#/diagnosis?run=${c.diagnosis_run_id ?? t.diagnosis_run_id}` }, `diagnosis run ${c.diagnosis_run_id ?? t.diagnosis_run_id}`),
+      c.model ? ` (${c.model.replace(/_/g, " ")})` : "", ". The push sends it with the gains (table schema 2); a firmware that cannot run it refuses the push. The safety gate judges the table under the nominal and the diagnosed model, and that model at the edges of its 95 % intervals."),
+    rows.length ? table([{ label: "Entry", key: "name", render: (r) => r.name }, { label: "Value", num: true, render: (r) => fmt(r.value) }, { label: "Unit", render: (r) => r.unit }], rows)
+      : h("p", { class: "muted" }, "Every entry at its identity: only the gains were re-designed."),
+    c.uncompensable?.length ? h("div", {}, h("h3", {}, "What remains uncompensable"), h("ul", { id: "gains-uncompensable" }, c.uncompensable.map((u) => h("li", {}, u)))) : null);
+}
+
 export const title = "Gain tables";
 const NAMES = ["f1 (φ)", "f2 (δ)", "f3 (φ̇)", "f4 (δ̇)", "g1 (T_φ)", "g2 (T_δ)"];
 
@@ -47,6 +67,7 @@ export async function render(root, query, { go }) {
     { label: "Id", key: "id", num: true }, { label: "Name", render: (t) => h("a", { href: `#/gains?table=${t.id}` }, t.name) },
     { label: "Rows", num: true, render: (t) => t.speeds.length }, { label: "Table sha256", render: (t) => h("code", {}, hash12(t.content_hash)) },
     { label: "Design", render: (t) => (t.design_revision ? `${t.design_revision.design_id} v${t.design_revision.version}` : "–") },
+    { label: "Compensated", render: (t) => (t.compensation ? h("a", { href: `#/diagnosis?run=${t.diagnosis_run_id}` }, `run ${t.diagnosis_run_id}`) : "–") },
   ], tables, { rowAttrs: (t) => ({ class: t.id === selId ? "highlight" : "" }) }) : h("p", { class: "muted" }, "No gain tables yet."));
 
   root.append(h("h1", {}, "Gain tables"), h("div", { class: "grid2" }, h("div", {}, compute, list), h("div", { id: "gains-detail" })));
@@ -57,6 +78,7 @@ export async function render(root, query, { go }) {
   const dls = h("p", {}, "Download: ", ...["csv", "json", "h"].flatMap((f) => [h("a", { href: `/api/gain-tables/${chosen.id}/download/${f}`, download: "" }, f === "h" ? "C header" : f.toUpperCase()), " "]));
   detail.append(h("div", { class: "panel" }, h("h2", {}, `Table ${chosen.id}: ${chosen.name}`), h("p", {}, "sha256 ", h("code", { id: "table-hash" }, hash12(chosen.content_hash))),
     h("p", { class: "muted" }, chosen.notes || ""), dls, gp));
+  if (chosen.compensation) detail.append(compensationPanel(chosen));
   const cols = chosen.speeds.map((_, i) => [...chosen.F_total[i], ...chosen.G[i]]);
   await plot(gp, NAMES.map((n, j) => ({ x: chosen.speeds, y: cols.map((r) => r[j]), name: n, mode: "lines+markers", yaxis: j < 4 ? "y" : "y2", meta: { gain: n },
     hovertemplate: `${n}<br>v %{x:.2f} m/s<br>%{y:.4g}<extra></extra>` })), {

@@ -1,7 +1,7 @@
 // Review: weave eigenvalue against speed and Bode gains (steer torque to lean rate and to fork angle),
 // theory for matching off and on with the identified trial values as markers (thesis Figures 3-7 to 3-9).
 import { api } from "../api.js";
-import { h, field, errorBox, plot, plotDiv, fmt, COLORS, csv, download } from "../ui.js";
+import { h, field, table, errorBox, plot, plotDiv, fmt, COLORS, csv, download } from "../ui.js";
 import { MODE_COLORS, criticalMarks, rangeOf } from "../eigen.js";
 import { THEORY_WORDS, theoryNote } from "../words.js";
 
@@ -147,6 +147,54 @@ export async function render(root, query, { go }) {
   }
   }
   await drawBode();
+
+  // --- plain against compensated tables: matching-on trials by the table that was on the bike, and the target
+  const tables = await api("/gain-tables");
+  const cmpDiv = plotDiv("review-compensation", "Weave against speed, matching on: trials with a plain table, with a compensated table, and reference + SIL", true);
+  const tagBox = h("div", { id: "review-tags" });
+  const byTable = Object.fromEntries(tables.map((t) => [t.id, t]));
+  root.append(h("div", { class: "panel", id: "review-compensation-panel" }, h("h2", {}, "Plain and compensated tables against the reference"),
+    h("p", { class: "muted" }, "Trials with matching on, by the gain table that was on the bike: as the bridge recorded it, or as tagged below. The target is reference + SIL."), cmpDiv, tagBox));
+  const GROUPS = [["plain", "plain table", COLORS.off, (m) => m.gain_table_id !== null && m.gain_table_id !== undefined && !m.compensated, "circle-open"],
+    ["compensated", "compensated table", COLORS.on, (m) => m.compensated, "diamond"],
+    ["unknown", "table not known", COLORS.plant, (m) => m.gain_table_id === null || m.gain_table_id === undefined, "x-thin-open"]];
+  const onPts = markers.weave.filter((m) => m.controller === "mm" && m.accepted !== false);
+  const ctr = [];
+  for (const [part, axis, idx, k] of [["real", "y", 0, "sigma"], ["imag", "y2", 1, "omega"]]) {
+    ctr.push({ x: E.speeds, y: E.reference_sil.weave.map((p) => (p ? p[idx] : null)), yaxis: axis, mode: "lines", name: "reference + SIL (the target)", legendgroup: "ref", showlegend: part === "real",
+      line: { color: COLORS.reference_sil, dash: "dot", width: 2 }, meta: { series: "reference_sil", part } });
+    for (const [key, label, color, test, symbol] of GROUPS) {
+      const pts = onPts.filter(test);
+      if (!pts.length) continue;
+      ctr.push({ x: pts.map((m) => m.speed_mps), y: pts.map((m) => m[k]), yaxis: axis, mode: "markers", name: `trials, ${label}`, legendgroup: key, showlegend: part === "real",
+        marker: { color, size: 9, symbol, line: { width: 2 } }, customdata: pts.map((m) => [m.filename, m.trial_id, byTable[m.gain_table_id]?.name || "–"]),
+        meta: { series: key, part, trial_ids: pts.map((m) => m.trial_id) },
+        hovertemplate: `%{customdata[0]}<br>table %{customdata[2]}<br>v %{x:.2f} m/s<br>${part === "real" ? "σ" : "ω"} %{y:.3f}<extra>trial %{customdata[1]}</extra>` });
+    }
+  }
+  await plot(cmpDiv, ctr, { grid: { rows: 2, columns: 1 }, height: 560, xaxis: { title: { text: "speed (m/s)" }, anchor: "y2" },
+    yaxis: { title: { text: "real part σ (1/s)" }, domain: [0.55, 1] }, yaxis2: { title: { text: "imaginary part ω (rad/s)" }, domain: [0, 0.45] }, margin: { l: 60, r: 20, t: 20, b: 40 } });
+  // uploaded trials can be tagged with their table; a recorded trial keeps what the bridge noted
+  const seen = new Map();
+  for (const m of [...markers.weave, ...markers.bode]) if (!seen.has(m.trial_id)) seen.set(m.trial_id, m);
+  const rows = [...seen.values()].slice(0, 60);
+  tagBox.replaceChildren(h("details", { id: "review-tags-details" }, h("summary", {}, `Which table was on the bike (${rows.length} trials)`), rows.length ? table([
+    { label: "Trial", render: (m) => h("a", { href: `#/trial?id=${m.trial_id}` }, m.filename) },
+    { label: "Matching", render: (m) => (m.controller === "mm" ? "on" : "off") },
+    { label: "Table", render: (m) => {
+      if (m.gain_table_source === "recorded") return h("span", {}, byTable[m.gain_table_id]?.name || "not stored here", h("span", { class: "muted small" }, " (recorded by the bridge)"));
+      const sel = h("select", { id: `review-tag-${m.trial_id}`, "aria-label": `gain table of trial ${m.trial_id}` }, h("option", { value: "" }, "none / unknown"),
+        tables.map((t) => h("option", { value: t.id, selected: t.id === m.gain_table_id }, `${t.id}: ${t.name}${t.compensation ? " (compensated)" : ""}`)));
+      const msg = h("span", { "aria-live": "polite" });
+      const save = h("button", { type: "button", class: "secondary", id: `review-tag-save-${m.trial_id}` }, "Save");
+      save.addEventListener("click", async () => {
+        try {
+          await api(`/trials/${m.trial_id}/gain-table`, { method: "PUT", body: { gain_table_id: sel.value ? Number(sel.value) : null } });
+          go("review", { ...query, design: designId, t: Date.now() });
+        } catch (err) { msg.replaceChildren(errorBox(err)); }
+      });
+      return h("span", { class: "row" }, sel, save, msg);
+    } }], rows) : h("p", { class: "muted" }, "No analysed trials.")));
 
   dl.replaceChildren(
     h("button", { type: "button", class: "secondary", id: "download-theory", onclick: () => {
