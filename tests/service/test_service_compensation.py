@@ -145,6 +145,9 @@ def test_compensation_stores_a_table_tied_to_the_run_with_its_block(env: Env) ->
     assert [t["id"] for t in listed] == [table["id"]]
     doc = env.client.get(f"/api/gain-tables/{table['id']}/download/json", headers=env.h("viewer")).json()
     assert doc["compensation"] == {"motor_torque_gain": 0.85} and doc["content_hash"] == table["content_hash"]
+    header = env.client.get(f"/api/gain-tables/{table['id']}/download/h", headers=env.h("viewer")).text
+    # the block in the image's order: fork, gyro, speed slope, offset, motor, viscous, Coulomb tau, width
+    assert "static const float refbike_compensation[8] = {1.0f, 1.0f, 1.0f, 0.0f, 0.85f, 0.0f, 0.0f, 0.05f};" in header
     again = _compensate(env, run, "the same again")  # the same table twice is the stored one
     assert again["gain_table_id"] == table["id"] and again["created"] is False
 

@@ -20,6 +20,7 @@ from pydantic import Field, ValidationError, model_serializer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from device_bridge.table import COMPENSATION_FIELDS
 from device_bridge.table import MAX_ROWS as DEVICE_MAX_ROWS
 from refbike.dynamics.closed_loop import reference_loop
 from refbike.dynamics.compensation import COMPENSATION_BOUNDS, Compensation, CompensationError
@@ -40,6 +41,8 @@ __all__ = ["LAB_SIL", "DEVICE_MAX_ROWS", "gain_table_hash", "csv_text", "c_heade
 LAB_SIL = THESIS_SIL
 
 Rows = Sequence[Sequence[float]]
+#: the compensation block's entries in the firmware image's order (``device_bridge.table.COMPENSATION_FIELDS``)
+_BLOCK_FIELDS = COMPENSATION_FIELDS
 
 
 def gain_table_hash(speeds: Sequence[float], F_total: Rows, G: Rows, compensation: dict[str, Any] | None = None) -> str:
@@ -61,8 +64,10 @@ def csv_text(speeds: Sequence[float], F_total: Rows, G: Rows) -> str:
     return "\n".join(lines) + "\n"
 
 
-def c_header(name: str, content_hash: str, speeds: Sequence[float], F_total: Rows, G: Rows) -> str:
-    """A C header the firmware can include: rows of {speed, f1..f4, g1, g2} as float."""
+def c_header(name: str, content_hash: str, speeds: Sequence[float], F_total: Rows, G: Rows,
+             compensation: Compensation | None = None) -> str:
+    """A C header the firmware can include: rows of {speed, f1..f4, g1, g2} as float and, for a
+    compensated table, the compensation block as 8 floats in the image's order (table schema 2)."""
     safe = "".join(c if c.isalnum() else "_" for c in name)[:60] or "table"
     n = len(speeds)
 
@@ -70,6 +75,13 @@ def c_header(name: str, content_hash: str, speeds: Sequence[float], F_total: Row
         return f"{float(x):.9g}f" if ("e" in f"{float(x):.9g}" or "." in f"{float(x):.9g}") else f"{float(x):.9g}.0f"
 
     rows = ",\n".join("    {" + ", ".join(lit(x) for x in (v, *f, *g)) + "}" for v, f, g in zip(speeds, F_total, G, strict=True))
+    block = ""
+    if compensation is not None:
+        values = [getattr(compensation, k) for k in _BLOCK_FIELDS]
+        block = ("/* the compensation block (contract section 5), in image order:\n"
+                 f" * {', '.join(_BLOCK_FIELDS)} */\n"
+                 "#define REFBIKE_TABLE_SCHEMA 2\n"
+                 f"static const float refbike_compensation[{len(values)}] = {{{', '.join(lit(x) for x in values)}}};\n\n")
     return (
         f"/* RefBike gain table \"{name.replace('*/', '* /')}\"\n"
         f" * sha256 {content_hash}\n"
@@ -79,7 +91,7 @@ def c_header(name: str, content_hash: str, speeds: Sequence[float], F_total: Row
         f"#define REFBIKE_GAIN_TABLE_ROWS {n}\n"
         f"#define REFBIKE_GAIN_TABLE_SHA256 \"{content_hash}\"\n"
         f"/* {safe} */\n"
-        f"static const float refbike_gain_table[REFBIKE_GAIN_TABLE_ROWS][7] = {{\n{rows}\n}};\n\n#endif\n"
+        f"static const float refbike_gain_table[REFBIKE_GAIN_TABLE_ROWS][7] = {{\n{rows}\n}};\n\n{block}#endif\n"
     )
 
 
@@ -291,5 +303,6 @@ def download(row: StoredGainTable, fmt: Literal["csv", "json", "h"]) -> Download
             doc["compensation"] = compensation_record(row.compensation).block.contract()
         body, media = json.dumps(doc, indent=1), "application/json"
     else:
-        body, media = c_header(row.name, row.content_hash, row.speeds, row.F_total, row.G), "text/x-c"
+        comp = compensation_record(row.compensation).block.numerics() if row.compensation else None
+        body, media = c_header(row.name, row.content_hash, row.speeds, row.F_total, row.G, comp), "text/x-c"
     return Download(body, media, f"{stem}.{fmt}", f'"{row.content_hash}"')

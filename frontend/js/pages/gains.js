@@ -30,7 +30,7 @@ function compensationPanel(t) {
   if (b.steer_coulomb_friction) { add("Coulomb friction cancelled", b.steer_coulomb_friction.tau, "N m"); add("its tanh width", b.steer_coulomb_friction.width, "rad/s"); }
   return h("div", { class: "panel", id: "gains-compensation" }, h("h2", {}, "Compensation block"),
     h("p", {}, "Designed from ", h("a", { id: "gains-run-link", href: `#/diagnosis?run=${c.diagnosis_run_id ?? t.diagnosis_run_id}` }, `diagnosis run ${c.diagnosis_run_id ?? t.diagnosis_run_id}`),
-      c.model ? ` (${c.model.replace(/_/g, " ")})` : "", ". The push sends it with the gains (table schema 2); a firmware that cannot run it refuses the push. The safety gate judges the table under the nominal and the diagnosed model, and that model at the edges of its 95 % intervals."),
+      c.model ? ` (${c.model.replace(/_/g, " ")})` : "", ". The push sends it with the gains (table schema 2); a firmware that cannot run it refuses the push. The safety gate judges the table under the nominal and the diagnosed model, and that model at the edges of its 95 % intervals. The JSON and the C header carry the block; the CSV holds the gains only."),
     rows.length ? table([{ label: "Entry", key: "name", render: (r) => r.name }, { label: "Value", num: true, render: (r) => fmt(r.value) }, { label: "Unit", render: (r) => r.unit }], rows)
       : h("p", { class: "muted" }, "Every entry at its identity: only the gains were re-designed."),
     c.uncompensable?.length ? h("div", {}, h("h3", {}, "What remains uncompensable"), h("ul", { id: "gains-uncompensable" }, c.uncompensable.map((u) => h("li", {}, u)))) : null);
