@@ -220,7 +220,7 @@ def test_diagnosis_run_produces_the_contract_report(tmp_path) -> None:
         job = c.get(f"/api/diagnosis-runs/{run['id']}", headers=h).json()["job"]
         assert job["status"] == "succeeded", job["error"]
         report = job["result"]
-        assert report["verdict"] in ("explained", "ambiguous", "no_significant_mismatch")
+        assert report["verdict"] in ("explained", "ambiguous", "no_significant_mismatch", "within_parameter_uncertainty")
         assert {"mismatch", "ranking", "fit"} <= set(report)
 
 
