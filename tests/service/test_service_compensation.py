@@ -128,6 +128,7 @@ def test_compensation_stores_a_table_tied_to_the_run_with_its_block(env: Env) ->
     out = _compensate(env, run)
     table = env.client.get(f"/api/gain-tables/{out['gain_table_id']}", headers=env.h("viewer")).json()
     assert table["diagnosis_run_id"] == run and table["design_revision"] == {"design_id": design, "version": 1}
+    assert table["created_by"] == env.user_ids["designer"]  # the job stores it as the person who asked
     assert table["compensation"]["block"] == {"motor_torque_gain": 0.85} == out["compensation"]
     assert table["compensation"]["diagnosis_run_id"] == run
     # the hash covers the block: the same numbers without it are another table
