@@ -80,6 +80,12 @@ def test_login_edit_parameter_history_and_diff(page, server):
     note = page.locator('#check-c [data-saved="parameters.c"]')
     note.wait_for()
     assert "trails are usually" in note.inner_text() and "warned" in page.locator("#param-c").get_attribute("class")
+    # the thesis bicycle is shared by the later page tests: bring its measured trail back as a new revision
+    head = _api(page, f"/api/bicycles/{bike}")["head_version"]
+    r = page.request.post(f"/api/bicycles/{bike}/restore", headers={"X-CSRF-Token": _csrf(page)},
+                          data={"version": before["version"], "base_version": head, "message": "test: measured trail back"})
+    assert r.ok, r.text()
+    assert _api(page, f"/api/bicycles/{bike}")["current"]["document"]["parameters"] == before["document"]["parameters"]
 
 
 def _trace(pg, div, **meta):
