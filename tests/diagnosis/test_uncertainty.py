@@ -89,9 +89,16 @@ def test_verdict_rules(thesis_plant) -> None:
     assert _verdict(friction, None, nominal, mismatch) == "explained"
     assert _verdict(_fit(Hypothesis(()), 995.0, []), None, nominal, []) == "no_significant_mismatch"
     null_close = UncertaintyNull(nominal, 505.0, {}, {}, {})
+    null_better = UncertaintyNull(nominal, 480.0, {}, {}, {})
     null_far = UncertaintyNull(nominal, 700.0, {}, {}, {})
-    assert _verdict(friction, None, nominal, mismatch, null_close, []) == "within_parameter_uncertainty"
-    assert _verdict(friction, None, nominal, mismatch, null_far, []) == "explained"
+    mimicked = [{"label": "steer_viscous_friction", "beyond_spread": 3.0, "within_parameter_uncertainty": True}]
+    distinct = [{"label": "steer_viscous_friction", "beyond_spread": 40.0, "within_parameter_uncertainty": False}]
+    # the null explains about as well: the friction's signature decides
+    assert _verdict(friction, None, nominal, mismatch, null_close, mimicked) == "within_parameter_uncertainty"
+    assert _verdict(friction, None, nominal, mismatch, null_close, distinct) == "explained"
+    # strong evidence either way decides by itself
+    assert _verdict(friction, None, nominal, mismatch, null_better, distinct) == "within_parameter_uncertainty"
+    assert _verdict(friction, None, nominal, mismatch, null_far, mimicked) == "explained"
     # parameter errors only, each within 2 sigma: within, however the null's criterion came out
     perr = _fit(Hypothesis((Component.parameter_error(thesis_plant, "xB"),)), 500.0, [0.5])
     checks = [{"label": "parameter_error(xB)", "sigmas": 0.76, "within_parameter_uncertainty": True}]

@@ -9,10 +9,11 @@ the fit block and the measured-versus-predicted comparison the diagnosis page dr
 
 Verdicts: ``explained``, ``ambiguous`` and ``no_significant_mismatch`` (the contract's), and
 ``within_parameter_uncertainty``: the nominal model misses the recordings, but the plant's stated
-parameter uncertainty accounts for it (:mod:`.uncertainty`): the best model does not beat the
-null hypothesis "nominal within its stated uncertainty" by :data:`SIGNIFICANT_BIC`, or it is made
-of parameter errors only, each within :data:`~refbike.diagnosis.prior.IMPLAUSIBLE_SIGMAS` of its
-stated value. The sentence of that verdict names the parameters whose uncertainty could account
+parameter uncertainty accounts for it (:mod:`.uncertainty`, :func:`_within_uncertainty`): the
+null hypothesis "nominal within its stated uncertainty" explains the recordings at least about as
+well as the best model and none of the best model's effects does what the parameters could not,
+or the best model is made of parameter errors only, each within
+:data:`~refbike.diagnosis.prior.IMPLAUSIBLE_SIGMAS` of its stated value. The sentence of that verdict names the parameters whose uncertainty could account
 for what was seen and whose re-measurement would shrink the predicted spread most.
 
 With a stated uncertainty the report adds ``parameter_uncertainty`` (see
@@ -182,12 +183,32 @@ def _only_plausible_parameter_errors(checks: Sequence[dict[str, Any]], winner: F
                                and by_label[c.label]["within_parameter_uncertainty"] for c in comps)
 
 
+def _within_uncertainty(winner: FitResult, null: UncertaintyNull, checks: Sequence[dict[str, Any]]) -> bool:
+    """Whether the plant's stated parameter uncertainty accounts for the mismatch.
+
+    Yes when the winner is parameter errors only, each within its stated uncertainty; or when
+    the null (every uncertain parameter fitted under its prior) explains the recordings better
+    than the winner by strong evidence (:data:`SIGNIFICANT_BIC`). No when the winner beats the
+    null by that much. In between (the two explain the recordings about equally) the winner's
+    components decide: it is beyond the uncertainty when one of its effects does something the
+    parameters could not (its signature leaves at least
+    :data:`~refbike.diagnosis.uncertainty.WITHIN_CRITERION` beyond the parameter spread).
+    """
+    if _only_plausible_parameter_errors(checks, winner):
+        return True
+    margin = null.criterion - winner.bic  # > 0: the winner explains more
+    if margin >= SIGNIFICANT_BIC:
+        return False
+    if margin <= -SIGNIFICANT_BIC:
+        return True
+    return not any("beyond_spread" in c and not c["within_parameter_uncertainty"] for c in checks)
+
+
 def _verdict(winner: FitResult, runner_up: FitResult | None, nominal: FitResult, mismatch: list[dict[str, Any]],
              null: UncertaintyNull | None = None, checks: Sequence[dict[str, Any]] = ()) -> str:
     if winner.bic - nominal.bic > -SIGNIFICANT_BIC and not any(abs(m["z"]) >= 4 for m in mismatch):
         return "no_significant_mismatch"
-    if null is not None and (_only_plausible_parameter_errors(checks, winner)
-                             or winner.bic > null.criterion - SIGNIFICANT_BIC):
+    if null is not None and _within_uncertainty(winner, null, checks):
         return "within_parameter_uncertainty"
     if runner_up is not None and runner_up.bic - winner.bic < AMBIGUOUS_BIC:
         return "ambiguous"
