@@ -17,12 +17,15 @@ install: $(STAMP)
 serve: $(STAMP)
 	$(BIN)/refbike serve --demo
 
-# The whole suite: the fast set, then the slow numerical cases (blind diagnoses), each shared out
-# over PYTEST_WORKERS processes (tests/conftest.py says how). One test: $(BIN)/python -m pytest -k NAME
+# The whole suite in one run shared out over PYTEST_WORKERS processes, longest groups first
+# (tests/conftest.py says how): the slow numerical cases (blind diagnoses) start first and the
+# short tests fill in around them. test-fast / test-slow: either half alone.
+# One test: $(BIN)/python -m pytest -k NAME
 PYTEST_WORKERS ?= 2
-PYTEST := $(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup
+PYTEST := $(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
-test: test-fast test-slow
+test: $(STAMP) services
+	$(PYTEST)
 
 test-fast: $(STAMP) services
 	$(PYTEST) -m "not slow"

@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 from conftest import PROJECT_ROOT, _free_port
 
-pytestmark = pytest.mark.slow
+# slow, and its two tests on one worker: they share the built wheel and its server
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("installed-package")]
 
 
 class Installed:
