@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refbike.diagnosis.compensate import COULOMB_FRACTION, DiagnosedModel, design_compensation, diagnosed_model, tanh_describing_damping
+from refbike.diagnosis.compensate import (
+    COULOMB_FRACTION,
+    FRICTION_AMPLITUDES,
+    DiagnosedModel,
+    design_compensation,
+    diagnosed_model,
+    tanh_describing_damping,
+)
 from refbike.diagnosis.effects import make_effect
 from refbike.diagnosis.safety_models import check_compensated
 from refbike.dynamics.compensation import Compensation
@@ -97,3 +104,75 @@ def test_edges_cover_every_interval_end() -> None:
     assert sorted(round(m.perturbation.fork_scale, 3) for _, m in edges) == [0.78, 0.8, 0.8, 0.82]
     with pytest.raises(ValueError, match="ranking"):
         diagnosed_model({"ranking": []})
+
+
+def _weave_errors(matching, dm, result, v, amplitudes):
+    """Relative weave error under the diagnosed model, plain and compensated, per steer-rate amplitude."""
+    from refbike.diagnosis.compensate import _loop, _target
+    from refbike.diagnosis.discrete import discrete_weave
+    from refbike.dynamics.gain_table import TableController
+
+    (t,), _ = _target(matching, np.array([v]))
+    model = dm.model()
+    plain = [discrete_weave(_loop(matching.plant, matching, None, model, v, a, 100.0), t) for a in amplitudes]
+    comp = [discrete_weave(_loop(matching.plant, TableController(result.table), result.compensation, model, v, a, 100.0), t)
+            for a in amplitudes]
+    return np.abs(np.array(plain) - t) / abs(t), np.abs(np.array(comp) - t) / abs(t)
+
+
+def test_coulomb_compensation_helps_at_low_speed_and_is_never_worse(matching) -> None:
+    # a friction level and reference the bench does not use (the thesis fixture's design, 0.15 N m)
+    dm = _dm(("steer_coulomb_friction", {"tau": 0.15}), ci=[{"tau": (0.13, 0.17)}])
+    result = design_compensation(matching, dm, speeds=SPEEDS)
+    c = result.compensation
+    assert 0 < c.coulomb_tau <= 0.13
+    amplitudes = FRICTION_AMPLITUDES
+    for v in (2.0, 3.0, 4.0):
+        plain, comp = _weave_errors(matching, dm, result, v, amplitudes)
+        assert np.all(comp <= plain + 1e-3), (v, plain, comp)
+    plain, comp = _weave_errors(matching, dm, result, 2.0, amplitudes)
+    assert np.mean(comp) < 0.75 * np.mean(plain)  # the tanh term cancels a real part of the friction at 2 m/s
+    p = result.predicted
+    assert all(ec <= ep + 1e-3 for ec, ep in zip(p["error_compensated"], p["error_plain"]) if ec is not None)
+    # the slope at rest stays within what every row stands: the gate passes with the tanh linearised
+    assert check_compensated(matching, dm, result).passed
+
+
+def test_coulomb_falls_back_when_the_tanh_cannot_help(matching) -> None:
+    from refbike.diagnosis.compensate import _choose_coulomb, _loop, _target
+    from refbike.diagnosis.discrete import discrete_weave
+
+    dm = _dm(("steer_coulomb_friction", {"tau": 0.2}))
+    model = dm.model()
+    grid = np.array([2.0, 3.0, 4.0])
+    F0, G0 = matching.gains(grid)
+    _, bode = _target(matching, grid)
+    # a target the plain table already meets with all its friction at 1 rad/s: any cancellation moves away from it
+    target = np.array([discrete_weave(_loop(matching.plant, matching, None, model, v, 1.0, 100.0), -2 + 7j) for v in grid])
+    comp = Compensation(coulomb_tau=0.18)
+    ones = np.ones(grid.size, dtype=bool)
+    choice = _choose_coulomb(matching.plant, comp, model, grid, F0, G0, target, bode, ones, ones, 100.0, 0.5, amplitudes=(1.0,))
+    assert choice.slope == 0 and choice.compensation.coulomb_tau == 0
+    assert "not compensated" in choice.notes[0]
+    # and the same rows with the reference as target: the tanh is kept
+    ref, _ = _target(matching, grid)
+    kept = _choose_coulomb(matching.plant, comp, model, grid, F0, G0, ref, bode, ones, ones, 100.0, 0.5, amplitudes=(1.0,))
+    assert kept.slope > 0 and kept.compensation.coulomb_tau == pytest.approx(0.18)
+
+
+def test_within_parameter_uncertainty_still_compensates_the_best_model(matching) -> None:
+    report = {"verdict": "within_parameter_uncertainty",
+              "ranking": [{"label": "lean_rate_gyro_scale", "effects": [
+                  {"effect": "lean_rate_gyro_scale", "parameters": {"s": 1.15}, "ci95": {"s": [1.14, 1.16]}}]}],
+              "parameter_uncertainty": {"null": {"values": {"IBxx": 1.2, "zB": -0.66}}}}
+    dm = diagnosed_model(report)
+    assert [e.name for e in dm.effects] == ["lean_rate_gyro_scale"]
+    assert "within parameter uncertainty" in dm.source
+    (name, alt), = dm.alternatives
+    assert dm.model(alt).perturbation.plant_changes == {"IBxx": 1.2, "zB": -0.66}
+    result = design_compensation(matching, dm, speeds=SPEEDS)
+    assert result.compensation.to_dict() == {"lean_rate_gyro_scale": 1.15}
+    p = result.predicted
+    assert max(e for e in p["error_compensated"] if e is not None) < 0.01 < max(e for e in p["error_plain"] if e is not None)
+    gate = check_compensated(matching, dm, result)
+    assert any(c.name == f"stability under {name}" for c in gate.checks)

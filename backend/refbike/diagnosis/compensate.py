@@ -12,14 +12,23 @@ with a compensation block (contract section 5) in four steps:
    Why a fraction: by the describing function, true friction ``tau sign(deltadot)`` acts at
    steer-rate amplitude A like damping ``4 tau / (pi A)`` and the compensation like at most
    ``4 tau_c / (pi A)`` (``|tanh| < 1``), so for ``tau_c < tau`` the net friction stays
-   dissipative at *every* amplitude: ``-1/N(A)`` never reaches the region where the loop loses
-   stability and no limit cycle can form. Overcompensating turns the net into negative damping
-   ``4 (tau_c - tau) / (pi A)`` that grows without bound as A falls, which meets the loop's
-   finite damping margin at some amplitude: a limit cycle. 0.9 leaves 10 % for a friction that
-   drifts with temperature and load, and the interval cap keeps ``tau_c < tau`` with 97.5 %
-   confidence when the estimate is poor. The ``width`` is chosen so that the tanh slope at rest,
-   ``tau_c / width`` (pure anti-damping where the true friction might not stick), uses at most
-   half of the anti-damping the compensated loop tolerates (:func:`damping_margin`).
+   dissipative at *every* amplitude and the compensated weave is never less damped than the
+   frictionless one. 0.9 leaves 10 % for a friction that drifts with temperature and load, and
+   the interval cap keeps ``tau_c < tau`` with 97.5 % confidence when the estimate is poor.
+   The ``width`` (:func:`_choose_coulomb`) bounds the term's slope at rest ``s = tau_c / width``,
+   which is also the largest value its describing function takes: with ``s`` below every row's
+   fork-rate anti-damping margin ``m(v)`` (:func:`fork_rate_margin`), ``-1/N(A)`` of the net
+   friction never reaches the loop's Nyquist curve, so no limit cycle forms whatever the true
+   friction is (none at all included: a wrong diagnosis), and the gate's linearisation at rest
+   passes. The design keeps ``s <= SLOPE_SHARE m(v)``, re-designs the rows short of that margin
+   (near the speed where the reference stops decaying), and tries slopes from the largest down:
+   the first whose predicted weave, at every ridden speed and every amplitude of
+   :data:`FRICTION_AMPLITUDES`, is no worse than without the tanh term (and better on average)
+   is kept; if none is, no Coulomb friction is compensated and the notes say so. Where a
+   re-designed row (designed without the friction, below) is farther from the reference with
+   the friction left over than the matching row, the matching row is kept: the hold and the
+   backward difference make the frictionless sampled loop less damped than the reference, and
+   the re-design's added damping then stacks on the friction's.
 3. **Parameter errors**: the matching is re-solved against the corrected plant (same changed
    and dependent parameters and ``solve_at``); if that is impossible the design's reference is
    matched on the steer row against the corrected plant instead (the lean row is the bike's own:
@@ -46,7 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from refbike.dynamics.closed_loop import frequency_response, reference_loop
+from refbike.dynamics.closed_loop import ClosedLoop, frequency_response, reference_loop
 from refbike.dynamics.compensation import CompensatedController, Compensation
 from refbike.dynamics.controllers import ModelMatching
 from refbike.dynamics.gain_table import GainSchedule, TableController
@@ -59,14 +68,25 @@ from .perturbation import Perturbation, perturbation
 from .predict import Model
 
 __all__ = ["COULOMB_FRACTION", "DiagnosedModel", "diagnosed_model", "CompensationDesign", "design_compensation",
-           "damping_margin", "loop_growth", "tanh_describing_damping", "predicted_weaves"]
+           "damping_margin", "fork_rate_margin", "loop_growth", "tanh_describing_damping", "predicted_weaves",
+           "FRICTION_AMPLITUDES"]
 
 #: share of the estimated Coulomb friction the law cancels (module docstring: the describing-function argument)
 COULOMB_FRACTION = 0.9
 #: narrowest tanh width, rad/s (about the fork-rate noise of a backward difference at 100 Hz)
 MIN_COULOMB_WIDTH = 0.02
-#: steer-rate amplitude at which the friction's describing function is evaluated, rad/s
+#: steer-rate amplitude at which the friction's describing function is evaluated for the report, rad/s
 DESIGN_AMPLITUDE = 0.5
+#: steer-rate amplitudes (rad/s) over which a Coulomb compensation must not be worse than the plain
+#: table at any ridden speed: a push's weave sweeps through them as it decays
+FRICTION_AMPLITUDES = (0.25, 0.5, 1.0, 2.0)
+#: share of the fork-rate anti-damping margin the tanh slope at rest may use (the rest is kept for
+#: what the linearisation misses: interpolation between rows, noise on the backward difference)
+SLOPE_SHARE = 0.5
+#: where the intended loop decays faster than this (1/s) the gate holds the table to stability
+GATE_DECAY = 0.05
+#: weave errors closer than this (relative) count as equal when comparing with the plain table
+ERROR_TOLERANCE = 1e-3
 #: speeds where reference + SIL decays at least this fast (1/s) are the ones the bike is ridden at:
 #: the Coulomb width keeps its margin there (a reference that barely decays has no margin to give)
 RIDDEN_DECAY = 0.25
@@ -108,12 +128,17 @@ class DiagnosedModel:
     motor_scope : str
     source : str
         Where it came from (e.g. the report's label), for the table's ``source``.
+    alternatives : tuple of (str, tuple of Effect)
+        Other models the recordings allow about as well (by name): with the verdict
+        ``within_parameter_uncertainty``, the plant at the values within its stated uncertainty
+        that account for the recordings. The gate judges the table under them too.
     """
 
     effects: tuple[Effect, ...] = ()
     intervals: tuple[Mapping[str, tuple[float, float]], ...] = ()
     motor_scope: str = "all"
     source: str = ""
+    alternatives: tuple[tuple[str, tuple[Effect, ...]], ...] = ()
 
     def model(self, effects: Sequence[Effect] | None = None) -> Model:
         p = perturbation(self.effects if effects is None else effects)
@@ -163,9 +188,19 @@ def diagnosed_model(report: Mapping[str, Any], entry: int = 0) -> DiagnosedModel
         raise ValueError("report: has no ranking, so there is no diagnosed model to compensate")
     if report.get("verdict") == "no_significant_mismatch":
         return DiagnosedModel(source="no significant mismatch")
+    alternatives: tuple[tuple[str, tuple[Effect, ...]], ...] = ()
     if report.get("verdict") == "within_parameter_uncertainty":
-        # nothing beyond the plant's own measurement uncertainty to compensate
-        return DiagnosedModel(source="within parameter uncertainty")
+        # The recordings still miss the reference: the best model is compensated (a first version
+        # compensated nothing here, and a 15 % gyro scale the ranking named at 1.15 +/- 0.01 stayed
+        # on the bike), while the plant within its stated uncertainty, which accounts for the
+        # recordings about as well, is kept as an alternative the gate judges the table under.
+        null = ((report.get("parameter_uncertainty") or {}).get("null") or {}).get("values") or {}
+        try:
+            alt = tuple(make_effect("parameter_error", {str(k): float(v)}) for k, v in null.items())
+        except (TypeError, ValueError):
+            alt = ()
+        if alt:
+            alternatives = (("the plant within its stated parameter uncertainty", alt),)
     best = ranking[entry]
     effects, intervals, scope = [], [], "all"
     for k, e in enumerate(best.get("effects", [])):
@@ -180,7 +215,10 @@ def diagnosed_model(report: Mapping[str, Any], entry: int = 0) -> DiagnosedModel
         intervals.append(ci)
         if name == "motor_torque_gain":
             scope = kw["scope"]
-    return DiagnosedModel(tuple(effects), tuple(intervals), scope, best.get("label", ""))
+    source = best.get("label", "")
+    if report.get("verdict") == "within_parameter_uncertainty":
+        source = f"{source} (within parameter uncertainty: the plant's stated uncertainty could also account for it)"
+    return DiagnosedModel(tuple(effects), tuple(intervals), scope, source, alternatives)
 
 
 @dataclass(frozen=True)
@@ -249,6 +287,124 @@ def damping_margin(nominal: Any, table: GainSchedule, comp: Compensation, model:
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)
     return lo
 
+
+def fork_rate_margin(nominal: Any, F: NDArray[np.float64], G: NDArray[np.float64], comp: Compensation, model: Model,
+                     v_c: float, rate_hz: float = 100.0, high: float = 2.0) -> float:
+    """Anti-damping on the law's fork-rate gain (N m s/rad) one table row tolerates before its loop
+    loses stability, with no Coulomb friction and no tanh term (bisection; 0 if unstable already).
+
+    The least of three loops at the row's corrected speed ``v_c`` (m/s): the gate's continuous loop
+    on the nominal plant, the sampled 100 Hz loop on the nominal bike and the sampled loop of the
+    diagnosed model. The anti-damping is added where the law adds ``c deltadot_c``, so it compares
+    directly with the tanh term's slope at rest ``tau / width``.
+    """
+    p = model.perturbation
+    linear = Model(replace(p, coulomb=0.0), 0.0, model.motor_scope)
+    base = replace(comp, coulomb_tau=0.0)
+    row = _Row(np.asarray(F, dtype=float), np.asarray(G, dtype=float))
+    v_nominal = _true_speed(comp, Perturbation(), v_c)
+    v_true = _true_speed(comp, p, v_c)
+
+    def stable(c: float) -> bool:
+        cc = replace(base, steer_viscous_friction=float(np.clip(base.steer_viscous_friction + c, -2.0, 5.0)))
+        cont = ClosedLoop(nominal, CompensatedController(row, cc))(np.array([v_nominal]))
+        if np.max(np.linalg.eigvals(cont).real) >= 0:
+            return False
+        return (loop_growth(_loop(nominal, row, cc, Model(), v_nominal, 1.0, rate_hz, slope=True)) < 0
+                and loop_growth(_loop(nominal, row, cc, linear, v_true, 1.0, rate_hz, slope=True)) < 0)
+    if not stable(0.0):
+        return 0.0
+    if stable(high):
+        return high
+    lo, hi = 0.0, high
+    for _ in range(14):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+def _row_errors(nominal: Any, row: Any, comp: Compensation | None, model: Model, v_true: float, target: complex,
+                amplitudes: Sequence[float], rate_hz: float) -> NDArray[np.float64]:
+    """Relative weave error of one row (or the plain design when ``comp`` is None) per steer-rate amplitude."""
+    return np.array([abs(discrete_weave(_loop(nominal, row, comp, model, v_true, a, rate_hz), target) - target) / abs(target)
+                     for a in amplitudes])
+
+
+@dataclass(frozen=True)
+class _CoulombChoice:
+    """The chosen tanh term, the rows that stand its slope, and each row's margin before."""
+
+    compensation: Compensation
+    F: NDArray[np.float64]
+    G: NDArray[np.float64]
+    slope: float
+    margins: NDArray[np.float64]
+    notes: list[str]
+
+
+def _choose_coulomb(nominal: Any, comp: Compensation, model: Model, grid: NDArray[np.float64], F0: NDArray[np.float64],
+                    G0: NDArray[np.float64], target: NDArray[np.complex128], bode: list[NDArray[np.float64] | None],
+                    ridden: NDArray[np.bool_], gated: NDArray[np.bool_], rate_hz: float, amplitude: float,
+                    amplitudes: Sequence[float] = FRICTION_AMPLITUDES) -> _CoulombChoice:
+    """Width of the tanh term (or none) from the describing function and the rows' margins.
+
+    The law's ``tau_c tanh(deltadot / width)`` has describing function ``N_t(A) <= tau_c / width =
+    s`` (its slope at rest) at every steer-rate amplitude A. With the bike's true friction ``tau``
+    the net ``N(A) = 4 tau / (pi A) - N_t(A)`` stays above ``-s``; a limit cycle of the net
+    friction needs ``-1/N(A)`` on the Nyquist curve of the loop seen by the steer damping, which
+    crosses the anti-damping side first at ``1 / m(v)`` (``m``: :func:`fork_rate_margin`). So
+    ``s < m(v)`` at every speed the gate holds means no limit cycle for *any* true friction, none
+    at all included (a wrong diagnosis), and the gate's linearisation at rest passes; the design
+    keeps ``s <= SLOPE_SHARE m(v)``. One width serves the whole table, and ``m`` is smallest where
+    the reference barely decays, so a row short of ``s / SLOPE_SHARE`` is re-designed
+    (:func:`_design_row` with that anti-damping in its safety residuals) and must reach it.
+    Slopes are tried from ``SLOPE_SHARE`` times the largest ridden margin down; the first that
+    helps is kept: at every ridden speed and every amplitude of :data:`FRICTION_AMPLITUDES`, the
+    weave error of the diagnosed model (friction by its describing function at that amplitude)
+    is no worse than the same rows without the tanh, and lower on average. If none helps, no
+    Coulomb friction is compensated.
+    """
+    p = model.perturbation
+    margins = np.array([fork_rate_margin(nominal, F0[i], G0[i], comp, model, float(v), rate_hz) if gated[i] else np.inf
+                        for i, v in enumerate(grid)])
+    judged = [i for i in range(grid.size) if ridden[i] and np.isfinite(target[i])]
+    v_true = {i: _true_speed(comp, p, float(grid[i])) for i in judged}
+    none = replace(comp, coulomb_tau=0.0)
+    without = {i: _row_errors(nominal, _Row(F0[i], G0[i]), none, model, v_true[i], complex(target[i]), amplitudes, rate_hz)
+               for i in judged}
+    score0 = sum(float(np.mean(e)) for e in without.values())
+    top = margins[np.isfinite(margins) & ridden & (margins > 0)]
+    slopes = SLOPE_SHARE * float(np.max(top)) * 0.8 ** np.arange(12) if top.size else np.zeros(0)
+    for s in slopes:
+        width = comp.coulomb_tau / s
+        if not (MIN_COULOMB_WIDTH <= width <= 10.0):
+            continue
+        trial = replace(comp, coulomb_width=float(width))
+        F, G = F0.copy(), G0.copy()
+        ok, redone = True, []
+        for i in np.flatnonzero(np.isfinite(margins) & (margins < s / SLOPE_SHARE)):
+            F[i], G[i] = _design_row(nominal, trial, model, float(grid[i]), F0[i], G0[i], complex(target[i]), bode[i], rate_hz,
+                                     amplitude, spare=s / SLOPE_SHARE - s)
+            if fork_rate_margin(nominal, F[i], G[i], trial, model, float(grid[i]), rate_hz) < s / SLOPE_SHARE:
+                ok = False
+                break
+            redone.append(float(grid[i]))
+        score = 0.0
+        for i in judged if ok else []:
+            e = _row_errors(nominal, _Row(F[i], G[i]), trial, model, v_true[i], complex(target[i]), amplitudes, rate_hz)
+            if np.any(e > without[i] + ERROR_TOLERANCE):
+                ok = False
+                break
+            score += float(np.mean(e))
+        if ok and score < score0 - ERROR_TOLERANCE:
+            note = (f"tanh width {width:.3g} rad/s: its slope at rest ({s:.3g} N m s/rad) is at most {SLOPE_SHARE:.0%} of every "
+                    f"row's fork-rate anti-damping margin, so no true friction (not even none) makes a limit cycle")
+            if redone:
+                note += f"; rows at {', '.join(f'{v:g}' for v in redone)} m/s re-designed to keep that margin"
+            return _CoulombChoice(trial, F, G, float(s), margins, [note])
+    return _CoulombChoice(none, F0, G0, 0.0, margins,
+                          [f"Coulomb friction {p.coulomb:.3g} N m: not compensated (at every tanh slope the loop stands, the "
+                           f"predicted weave was worse than without it at some ridden speed, or no better)"])
 
 @dataclass(frozen=True)
 class CompensationDesign:
@@ -385,19 +541,27 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
     has_weave = np.isfinite(target)
     slowest = np.max(np.linalg.eigvals(reference_loop(design.reference, design.sil)(grid)).real, axis=-1)
     ridden = has_weave & (slowest < -RIDDEN_DECAY)
+    gated = has_weave & (slowest < -GATE_DECAY)
+    coulomb: _CoulombChoice | None = None
     if comp.coulomb_tau > 0:
-        frictionless = Model(replace(p, coulomb=0.0), 0.0, model.motor_scope)
-        margin = damping_margin(nominal, table, comp, frictionless, grid[ridden] if ridden.any() else grid, rate_hz)
-        gain = p.motor_gain / comp.motor_torque_gain * p.fork_scale / comp.fork_encoder_scale
-        width = max(MIN_COULOMB_WIDTH, 2 * gain * comp.coulomb_tau / max(margin, 1e-3))
-        comp = replace(comp, coulomb_width=float(min(width, 10.0)))
-        notes.append(f"tanh width {comp.coulomb_width:.3g} rad/s: its slope at rest uses half of the loop's "
-                     f"anti-damping margin ({margin:.3g} N m s/rad)")
+        coulomb = _choose_coulomb(nominal, comp, model, grid, F0, G0, target, target_bode, ridden, gated, rate_hz, amplitude)
+        comp = coulomb.compensation
+        if coulomb.slope == 0:  # fell back: nothing is cancelled
+            notes = [n for n in notes if not n.startswith("Coulomb friction")]
+        F0, G0 = coulomb.F, coulomb.G
+        notes += coulomb.notes
     F, G = F0.copy(), G0.copy()
     if optimise:
         for i, v in enumerate(grid):
             if has_weave[i]:
-                F[i], G[i] = _design_row(nominal, comp, model, float(v), F0[i], G0[i], target[i], target_bode[i], rate_hz, amplitude)
+                F[i], G[i] = _design_row(nominal, comp, model, float(v), F0[i], G0[i], target[i], target_bode[i], rate_hz, amplitude,
+                                         spare=coulomb.slope * (1 / SLOPE_SHARE - 1) if coulomb is not None else 0.0)
+        if coulomb is not None:
+            kept = _prefer_matching_rows(nominal, comp, model, grid, F, G, F0, G0, target, ridden, coulomb, rate_hz)
+            if kept:
+                notes.append(f"rows at {', '.join(f'{v:g}' for v in kept)} m/s kept as designed by matching: with the "
+                             f"friction left over, the re-designed rows' weave was farther from the reference (or their "
+                             f"fork-rate margin too short for the tanh slope)")
         ref = reference_loop(design.reference, design.sil)
         reverted = _keep_intervals_stable(nominal, comp, model, grid, F, G, F0, G0,
                                           lambda v: float(np.max(np.linalg.eigvals(ref(np.array([v]))).real)), rate_hz)
@@ -410,6 +574,31 @@ def design_compensation(design: ModelMatching, dm: DiagnosedModel, *, speeds: Ar
     return CompensationDesign(table, comp, predicted,
                               _uncompensable(design, dm, CompensationDesign(table, comp, predicted), rate_hz, amplitude), notes)
 
+
+
+def _prefer_matching_rows(nominal: Any, comp: Compensation, model: Model, grid: NDArray[np.float64], F: NDArray[np.float64],
+                          G: NDArray[np.float64], F0: NDArray[np.float64], G0: NDArray[np.float64],
+                          target: NDArray[np.complex128], ridden: NDArray[np.bool_], coulomb: _CoulombChoice,
+                          rate_hz: float) -> list[float]:
+    """With Coulomb friction, keep a row as matching designed it (``F0``, ``G0``) where the
+    re-designed one (designed without the friction) has the larger mean weave error over
+    :data:`FRICTION_AMPLITUDES` under the diagnosed model, or a fork-rate margin short of the
+    tanh slope's share (in place on F, G; returns those speeds)."""
+    kept = []
+    for i, v in enumerate(grid):
+        if np.allclose(F[i], F0[i]) and np.allclose(G[i], G0[i]):
+            continue
+        short = np.isfinite(coulomb.margins[i]) and coulomb.slope > 0 and \
+            fork_rate_margin(nominal, F[i], G[i], comp, model, float(v), rate_hz) < coulomb.slope / SLOPE_SHARE
+        if not short and ridden[i] and np.isfinite(target[i]):
+            vt = _true_speed(comp, model.perturbation, float(v))
+            e_new = _row_errors(nominal, _Row(F[i], G[i]), comp, model, vt, complex(target[i]), FRICTION_AMPLITUDES, rate_hz)
+            e_old = _row_errors(nominal, _Row(F0[i], G0[i]), comp, model, vt, complex(target[i]), FRICTION_AMPLITUDES, rate_hz)
+            short = float(np.mean(e_new)) > float(np.mean(e_old))
+        if short:
+            F[i], G[i] = F0[i], G0[i]
+            kept.append(float(v))
+    return kept
 
 def _keep_intervals_stable(nominal: Any, comp: Compensation, model: Model, grid: NDArray[np.float64], F: NDArray[np.float64],
                            G: NDArray[np.float64], F0: NDArray[np.float64], G0: NDArray[np.float64],
@@ -451,8 +640,12 @@ def _true_bode(loop: Any, p: Perturbation) -> NDArray[np.float64]:
 
 
 def _design_row(nominal: Any, comp: Compensation, model: Model, v: float, F0: NDArray[np.float64], G0: NDArray[np.float64],
-                target: complex, bode: NDArray[np.float64] | None, rate_hz: float, amplitude: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Gains of one row (corrected speed ``v``) that bring the sampled loop's weave and Bode gains to the target."""
+                target: complex, bode: NDArray[np.float64] | None, rate_hz: float, amplitude: float,
+                spare: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gains of one row (corrected speed ``v``) that bring the sampled loop's weave and Bode gains to the target.
+
+    ``spare`` (N m s/rad): fork-rate anti-damping, beyond the tanh slope, the row must also stand
+    (the safety residuals are taken with it added)."""
     p = model.perturbation
     v_true = _true_speed(comp, p, v)
     x0 = np.concatenate([F0, G0[1:]])
@@ -463,6 +656,7 @@ def _design_row(nominal: Any, comp: Compensation, model: Model, v: float, F0: ND
     # counter it at one amplitude over- or under-correct at every other (the tanh does that part)
     linear = Model(replace(p, coulomb=0.0), 0.0, model.motor_scope)
     comp_linear = replace(comp, coulomb_tau=0.0)
+    stand = comp if spare <= 0 else replace(comp, steer_viscous_friction=float(min(comp.steer_viscous_friction + spare, 5.0)))
 
     def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
         row = _Row(x[:4], np.array([G0[0], x[4]]))
@@ -472,8 +666,8 @@ def _design_row(nominal: Any, comp: Compensation, model: Model, v: float, F0: ND
         if target.real < 0:
             # never trade stability for a closer weave: neither in the gate's linearisation (no
             # friction, the tanh slope at rest) nor on the nominal bike, in case the diagnosis is wrong
-            safe = _loop(nominal, row, comp, model, v_true, amplitude, rate_hz, slope=True)
-            plain = _loop(nominal, row, comp, Model(), v, amplitude, rate_hz, slope=True)
+            safe = _loop(nominal, row, stand, model, v_true, amplitude, rate_hz, slope=True)
+            plain = _loop(nominal, row, stand, Model(), v, amplitude, rate_hz, slope=True)
             worst = max(loop_growth(loop), loop_growth(safe) + SAFE_DECAY, loop_growth(plain) + SAFE_DECAY)
             r.append(100.0 * (1 + worst) if worst > 0 else 0.0)
         else:
@@ -551,6 +745,11 @@ def _uncompensable(design: ModelMatching, dm: DiagnosedModel, result: Compensati
             continue
         values = ", ".join(f"{k} {v:.4g}" for k, v in effect.parameters.items())
         extra = ""
+        if effect.name == "steer_coulomb_friction" and result.compensation.coulomb_tau == 0:
+            out.append(f"{effect.name} ({values}): not compensated: at every tanh slope the loop stands at rest, the "
+                       f"predicted weave was no closer to the reference than without it at some ridden speed and steer-rate "
+                       f"amplitude; largest remaining weave error {100 * worst:.1f} % (at {at:g} m/s)")
+            continue
         if effect.name == "steer_coulomb_friction":
             net = _friction_residual(model, result.compensation, amplitude)
             extra = (f" (with {result.compensation.coulomb_tau:.3g} N m cancelled, the rest acts at {amplitude:g} rad/s steer "

@@ -39,11 +39,14 @@ def model_growth(design: ModelMatching, model: Model, result: CompensationDesign
 
 def check_compensated(design: ModelMatching, dm: DiagnosedModel, result: CompensationDesign, *, rate_hz: float = 100.0,
                       limits: SafetyLimits = SafetyLimits()) -> SafetyReport:
-    """The gate for a compensated table: nominal plant, diagnosed model, and the model at its interval edges."""
+    """The gate for a compensated table: nominal plant, diagnosed model, the model at its interval
+    edges, and the alternatives the diagnosis allows (``dm.alternatives``)."""
     models: dict[str, Any] = {}
     if dm.effects:
         models["the diagnosed model"] = model_growth(design, dm.model(), result, rate_hz)
         for name, model in dm.edges():
             models[f"the diagnosed model with {name}"] = model_growth(design, model, result, rate_hz)
+    for name, effects in dm.alternatives:
+        models[name] = model_growth(design, dm.model(effects), result, rate_hz)
     return check_gain_table(design.plant, result.table, reference_loop(design.reference, design.sil), limits,
                             compensation=result.compensation, models=models)
