@@ -147,22 +147,39 @@ def measured_weave(manifest: Path) -> dict[float, complex]:
     return {v: complex(np.mean(z)) for v, z in out.items()}
 
 
-def debiased_weave(manifest: Path, design: ModelMatching, controller: Any, model: Any) -> dict[float, complex]:
+def debiased_weave(manifest: Path, design: ModelMatching, controller: Any, model: Any,
+                   compensation: Any = None) -> dict[float, complex]:
     """Mean measured weave per speed with the weave estimator's own bias removed, 1/s.
 
     A 1 s fit of a lean-rate record is not the eigenvalue: other modes ring in the window and
     the window is short. As in the diagnosis (like for like), the loop (``controller`` on the bike
     described by ``model``) is run from each window's logged start through the same estimator,
-    and that fit's offset from the loop's eigenvalue is taken off the measurement.
+    and that fit's offset from the loop's eigenvalue is taken off the measurement. With a
+    ``compensation`` whose tanh term cancels part of the model's Coulomb friction, the loop of
+    each speed carries what is left of it at that speed's mean steer-rate amplitude (as a
+    Coulomb friction of the same describing function there), not the whole friction.
     """
+    from dataclasses import replace
+
+    from refbike.diagnosis.compensate import _friction_residual
     from refbike.diagnosis.observations import collect_observations
     from refbike.diagnosis.predict import Setting, estimator_bias
 
     obs = collect_observations(load_experiment(manifest))
     setting = Setting(design.plant, {"mm": controller}, 100.0)
-    bias = estimator_bias(setting, model, obs)[: len(obs.weave)]
+    speeds = sorted({float(o.speed) for o in obs.weave})
+    if compensation is None or not getattr(compensation, "coulomb_tau", 0.0) or not model.coulomb:
+        models = {v: model for v in speeds}
+    else:
+        models = {}
+        for v in speeds:
+            amp = float(np.mean([o.fork_rate_amplitude for o in obs.weave if float(o.speed) == v]))
+            left = _friction_residual(model, compensation, amp) * np.pi * max(amp, 1e-3) / 4.0
+            models[v] = replace(model, coulomb=max(float(left), 0.0))
+    biases = {id(m): estimator_bias(setting, m, obs)[: len(obs.weave)] for m in {id(m): m for m in models.values()}.values()}
     out: dict[float, list[complex]] = {}
-    for o, b in zip(obs.weave, bias):
+    for k, o in enumerate(obs.weave):
+        b = biases[id(models[float(o.speed)])][k]
         out.setdefault(float(o.speed), []).append(complex(o.sigma - b.real, o.omega - b.imag))
     return {v: complex(np.mean(z)) for v, z in out.items()}
 
@@ -236,5 +253,5 @@ def run_case(effects: str, folder: Path, *, impulse_speeds: Sequence[float] = IM
     compensated = CompensatedController(TableController(result.table), result.compensation, coulomb_slope=False)
     return CaseResult(effects or "none", label, speeds, reference_weave(design, speeds), measured_weave(plain_manifest),
                       measured_weave(second), debiased_weave(plain_manifest, design, design, model),
-                      debiased_weave(second, design, compensated, model), result.compensation.to_dict(), safety.passed,
+                      debiased_weave(second, design, compensated, model, result.compensation), result.compensation.to_dict(), safety.passed,
                       pushed, time.monotonic() - t0, result.uncompensable)
