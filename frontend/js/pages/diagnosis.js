@@ -105,7 +105,7 @@ async function drawReport(box, run, trials, query) {
   const verdict = { explained: ["ok", "explained"], ambiguous: ["warn", "ambiguous"], no_significant_mismatch: ["", "no significant mismatch"], within_parameter_uncertainty: ["", "within parameter uncertainty"] }[r.verdict] || ["", words(r.verdict)];
   box.append(h("div", { class: "panel" }, h("h2", {}, "Where the mismatch is ", h("span", { class: `badge ${verdict[0]}` }, verdict[1])),
     r.mismatch?.length ? h("ul", { id: "diag-mismatch" }, r.mismatch.map((m) => h("li", {}, describe(m)))) : h("p", {}, "No observable differs significantly from theory."),
-    r.parameter_uncertainty?.sentence ? h("p", { id: "diag-parameter-uncertainty" }, r.parameter_uncertainty.sentence) : null));
+    r.parameter_uncertainty?.sentence ? h("p", { id: "diag-parameter-uncertainty" }, stageWords(r.parameter_uncertainty.sentence)) : null));
   const rk = r.ranking || [];
   box.append(h("div", { class: "panel" }, h("h2", {}, "Ranked explanations"), h("ol", { id: "diag-ranking" }, rk.map((e) => h("li", {},
     h("strong", {}, capital(effectWords(e.label))), ` — Δ BIC ${fmt(e.delta_bic, 3)}, error ${fmt(e.error_before, 3)} → ${fmt(e.error_after, 3)}`, h("br"), h("span", {}, explanationWords(e.explanation))))),
@@ -199,7 +199,7 @@ async function drawCompensation(out, table) {
     h("h3", {}, "What remains uncompensable"),
     c.uncompensable?.length ? h("ul", { id: "diag-uncompensable" }, c.uncompensable.map((u) => h("li", {}, effectWordsIn(u))))
       : h("p", { id: "diag-uncompensable" }, "Nothing: every effect found is inverted or cancelled by the block."),
-    c.notes?.length ? h("details", {}, h("summary", {}, "How each effect was handled"), h("ul", { id: "diag-comp-notes" }, c.notes.map((n) => h("li", {}, n)))) : null,
+    c.notes?.length ? h("details", {}, h("summary", {}, "How each effect was handled"), h("ul", { id: "diag-comp-notes" }, c.notes.map((n) => h("li", {}, stageWords(n))))) : null,
     h("p", {}, h("a", { id: "diag-comp-link", href: `#/gains?table=${table.id}` }, `Go to table ${table.id} on the gains page to push it →`)));
   const SERIES = [["reference_sil", "reference + SIL (the target)", COLORS.reference_sil, "solid"], ["plain", "diagnosed bike, plain table", COLORS.off, "dash"],
     ["compensated", "diagnosed bike, compensated table", COLORS.on, "solid"]];
