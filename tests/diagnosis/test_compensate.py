@@ -176,3 +176,12 @@ def test_within_parameter_uncertainty_still_compensates_the_best_model(matching)
     assert max(e for e in p["error_compensated"] if e is not None) < 0.01 < max(e for e in p["error_plain"] if e is not None)
     gate = check_compensated(matching, dm, result)
     assert any(c.name == f"stability under {name}" for c in gate.checks)
+
+
+def test_tanh_describing_function_is_bounded_by_its_slope_and_the_relay() -> None:
+    # the width rule rests on N_t(A) <= tau / width (its slope at rest) and N_t(A) < 4 tau / (pi A)
+    tau, width = 0.2, 0.8
+    amplitudes = np.geomspace(1e-3, 50.0, 40)
+    n = np.array([tanh_describing_damping(tau, width, a) for a in amplitudes])
+    assert np.all(n <= tau / width * (1 + 1e-9)) and np.all(n < 4 * tau / (np.pi * amplitudes))
+    assert n[0] == pytest.approx(tau / width, rel=1e-3) and np.all(np.diff(n) < 0)

@@ -68,7 +68,7 @@ from .perturbation import Perturbation, perturbation
 from .predict import Model
 
 __all__ = ["COULOMB_FRACTION", "DiagnosedModel", "diagnosed_model", "CompensationDesign", "design_compensation",
-           "damping_margin", "fork_rate_margin", "loop_growth", "tanh_describing_damping", "predicted_weaves",
+           "fork_rate_margin", "loop_growth", "tanh_describing_damping", "predicted_weaves",
            "FRICTION_AMPLITUDES"]
 
 #: share of the estimated Coulomb friction the law cancels (module docstring: the describing-function argument)
@@ -264,30 +264,6 @@ def loop_growth(loop: Any) -> float:
     return float(np.log(max(float(np.max(mu)), 1e-300)) / loop.T)
 
 
-def damping_margin(nominal: Any, table: GainSchedule, comp: Compensation, model: Model, speeds: ArrayLike,
-                   rate_hz: float = 100.0) -> float:
-    """The anti-damping (N m s/rad of negative steer damping) the compensated loop tolerates at
-    every speed given before it loses stability (bisection; 0 if it is unstable already).
-
-    The loop is taken without Coulomb friction or its compensation (``model`` should carry none)."""
-    ctl = TableController(table)
-    speeds = [float(v) for v in np.asarray(speeds, dtype=float).reshape(-1)]
-    comp = replace(comp, coulomb_tau=0.0)  # the linear loop alone: the friction terms are what the margin is for
-
-    def stable(c: float) -> bool:
-        return all(loop_growth(_loop(nominal, ctl, comp, model, _true_speed(comp, model.perturbation, v), 1.0, rate_hz,
-                                     extra=-c, slope=False)) < 0 for v in speeds)
-    if not stable(0.0):
-        return 0.0
-    lo, hi = 0.0, 5.0
-    if stable(hi):
-        return hi
-    for _ in range(20):
-        mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
-    return lo
-
-
 def fork_rate_margin(nominal: Any, F: NDArray[np.float64], G: NDArray[np.float64], comp: Compensation, model: Model,
                      v_c: float, rate_hz: float = 100.0, high: float = 2.0) -> float:
     """Anti-damping on the law's fork-rate gain (N m s/rad) one table row tolerates before its loop
@@ -297,6 +273,28 @@ def fork_rate_margin(nominal: Any, F: NDArray[np.float64], G: NDArray[np.float64
     on the nominal plant, the sampled 100 Hz loop on the nominal bike and the sampled loop of the
     diagnosed model. The anti-damping is added where the law adds ``c deltadot_c``, so it compares
     directly with the tanh term's slope at rest ``tau / width``.
+
+    Parameters
+    ----------
+    nominal : ParameterSet
+        The plant the design is for.
+    F, G : ndarray, shapes (4,), (2,)
+        The row's ``F_total`` (N m/rad, N m s/rad) and ``G`` (dimensionless).
+    comp : Compensation
+        The table's block (its Coulomb term is left out).
+    model : Model
+        The diagnosed model (its Coulomb friction is left out).
+    v_c : float
+        The row's corrected speed, m/s.
+    rate_hz : float
+        Loop rate, Hz.
+    high : float
+        Largest margin looked for, N m s/rad.
+
+    Returns
+    -------
+    float
+        The margin, N m s/rad (``high`` if the loop stands that much).
     """
     p = model.perturbation
     linear = Model(replace(p, coulomb=0.0), 0.0, model.motor_scope)
