@@ -124,7 +124,18 @@ class Rig:
                             "frequency_hz": float(frequency)})
 
     def manifest(self, name: str, trials: Sequence[dict[str, Any]]) -> Path:
-        doc = {"name": name, "plant": str(default_plant_path()),
+        """The experiment manifest of ``trials``, against the simulated bike's plant as exactly known.
+
+        The simulator runs the nominal parameters exactly, so the manifest's plant carries no
+        stated uncertainty: with the thesis bicycle's Table 3-1 ranges (IHzz 0-0.1 kg m^2, IBxz
+        -0.5-1.8 kg m^2) a concealed motor gain of 0.8 is as well explained by inertias within
+        those ranges, and the diagnosis rightly says so (issue 19); this loop tests compensation.
+        """
+        plant = json.loads(default_plant_path().read_text())
+        plant.pop("uncertainty", None)
+        plant_path = self.folder / "plant-exact.json"
+        plant_path.write_text(json.dumps(plant, indent=1))
+        doc = {"name": name, "plant": str(plant_path),
                "controller": {"sil": {"v_avg": THESIS_SIL.v_avg, "k_low": THESIS_SIL.k_low, "k_high": THESIS_SIL.k_high},
                               "matching": {k: (dict(v) if isinstance(v, dict) else v) for k, v in THESIS_MATCHING.items()}},
                "sample_rate_hz": 100, "trials": list(trials)}
