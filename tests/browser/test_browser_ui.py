@@ -6,8 +6,11 @@ the API; waits are on conditions, never sleeps.
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 import re
+from pathlib import Path
 
 import pytest
 from conftest import THESIS_DATA, login, shot, wait_ready
@@ -208,6 +211,17 @@ def test_upload_recording_trial_view_and_review(page, server, tmp_path):
     assert lean_on["y"] == pytest.approx(theory["bode"]["on"]["lean_rate_db"])
     page.locator("#review-eig").hover()
     shot(page, "10-review")
+    # the values download says, per row, which bike (real or simulated) and which table it came from
+    with page.expect_download() as dl:
+        page.locator("#download-markers").click()
+    rows = list(csv.DictReader(io.StringIO(Path(dl.value.path()).read_text())))
+    mine = [r for r in rows if r["trial_id"] == str(trial_id)]
+    assert mine and {r["bike"] for r in mine} == {"real"}
+    assert all(r["bike"] in ("real", "simulated") for r in rows)
+    served = _api(page, "/api/plots/review")
+    assert len(rows) == len(served["weave"]) + len(served["bode"])
+    simulated = {str(m["trial_id"]) for k in ("weave", "bode") for m in served[k] if m.get("simulated")}
+    assert {r["trial_id"] for r in rows if r["bike"] == "simulated"} == simulated
 
 
 def test_gain_tables_devices_and_diagnosis_pages(page, server):

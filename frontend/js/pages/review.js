@@ -204,9 +204,12 @@ export async function render(root, query, { go }) {
       download(`theory-bode-design-${designId}.csv`, csv(["frequency_hz", "off_lean_rate_db", "on_lean_rate_db", "off_fork_angle_db", "on_fork_angle_db"], bode), "text/csv");
     } }, "Download theory (CSV)"),
     h("button", { type: "button", class: "secondary", id: "download-markers", onclick: () => {
-      const rows = [...markers.weave.map((m) => [m.trial_id, m.filename, m.controller, m.speed_mps, m.sigma, m.omega, "", "", ""]),
-        ...markers.bode.map((m) => [m.trial_id, m.filename, m.controller, m.speed_mps, "", "", m.frequency_hz, m.lean_rate_db, m.fork_angle_db])];
-      download("trial-values.csv", csv(["trial_id", "file", "controller", "speed_mps", "sigma", "omega", "frequency_hz", "lean_rate_db", "fork_angle_db"], rows), "text/csv");
+      // where each value came from: the real bike or the simulated one, and the gain table that was on the bike
+      const origin = (m) => [m.simulated ? "simulated" : "real", m.gain_table_id ?? "", m.gain_table_id == null ? "" : (m.compensated ? "compensated" : "plain")];
+      const rows = [...markers.weave.map((m) => [m.trial_id, m.filename, m.controller, m.speed_mps, m.sigma, m.omega, "", "", "", ...origin(m)]),
+        ...markers.bode.map((m) => [m.trial_id, m.filename, m.controller, m.speed_mps, "", "", m.frequency_hz, m.lean_rate_db, m.fork_angle_db, ...origin(m)])];
+      download("trial-values.csv", csv(["trial_id", "file", "controller", "speed_mps", "sigma", "omega", "frequency_hz", "lean_rate_db", "fork_angle_db",
+        "bike", "gain_table_id", "table_kind"], rows), "text/csv");
     } }, "Download trial values (CSV)"));
   root.dataset.ready = "review";
 }
