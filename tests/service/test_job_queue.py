@@ -91,7 +91,7 @@ def test_an_analysis_cannot_name_another_trial(env: Env) -> None:
 
 
 # --- item 6: a worker killed mid-job --------------------------------------------------------------
-@pytest.fixture
+@pytest.fixture(scope="module")  # one bike for the module's backends; each test registers its own device
 def simbike() -> Iterator[str]:
     with running_simbike() as url:
         yield url

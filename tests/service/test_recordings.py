@@ -13,14 +13,17 @@ from refbike.service.jobs import run_one
 from svc_support import Env
 
 
-@pytest.fixture
+# One bike process per module (its start is most of a short test's time): each test registers a
+# device of its own and every recording sets the speed and controller it needs; no test here
+# pushes a table, so "no table on the bike" holds for all of them.
+@pytest.fixture(scope="module")
 def simbike() -> Iterator[str]:
-    """The simulated bike on a free port (unpaced); stopped by the fixture."""
+    """The simulated bike on a free port (unpaced); stopped after the module."""
     with running_simbike() as url:
         yield url
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def csv_simbike() -> Iterator[str]:
     """The simulated bike emulating the existing firmware (plain CSV stream, pushes every 4 s)."""
     with running_simbike("--csv", "--impulse-every", "4", "--impulse-amplitude", "40") as url:
