@@ -16,9 +16,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 def test_compensated_table_brings_the_weave_to_the_reference(tmp_path: Path) -> None:
     import hil_compensation as hil
 
-    # 5 x real time (143 s of trials in about 30 s): a loaded 2-core machine reads about 1000
-    # frames a second; a dropped frame fails the case (TelemetryGap), it is not skipped
-    result = hil.run_case("motor_torque_gain=0.8", tmp_path, impulse_speeds=(3.0, 4.0), sine_frequencies=(1.0, 2.0), loop_hz=500.0)
+    # 3 x real time (143 s of trials in about 50 s). Faster, a host starved of CPU (load 8 on 2
+    # cores) reads the frames later than the bike sends them, so its pushes land late in the
+    # trials: at 5 x the motor factor went unnamed under that load
+    result = hil.run_case("motor_torque_gain=0.8", tmp_path, impulse_speeds=(3.0, 4.0), sine_frequencies=(1.0, 2.0), loop_hz=300.0)
     assert result.pushed and result.safety_passed
     assert result.compensation["motor_torque_gain"] == pytest.approx(0.8, abs=0.03)
     plain, comp = result.error("plain"), result.error("compensated")
