@@ -37,6 +37,29 @@ def test_dask_runner_cancels(client) -> None:
         runner.map(_task, [(1, 2)], ["one"], (0.0, 1.0))
 
 
+def test_submitted_task_runs_beside_a_map_with_the_serial_result(client) -> None:
+    """A submitted task (the uncertainty null's fit) gives what it gives in-process, while a map runs."""
+    serial = SerialRunner("S", "O")
+    runner = DaskRunner(client, "S", "O")
+    pending = runner.submit(_task, (6, 7))
+    assert runner.map(_task, [(1, 2), (3, 4)], ["a", "b"], (0.0, 1.0)) == [("S", "O", 2), ("S", "O", 12)]
+    assert pending.result() == serial.submit(_task, (6, 7)).result() == ("S", "O", 42)
+    runner.close()
+
+
+def test_serial_submit_runs_only_when_asked_and_never_when_cancelled() -> None:
+    calls: list[int] = []
+
+    def counted(setting, obs, a):
+        calls.append(a)
+        return a
+
+    serial = SerialRunner("S", "O")
+    dropped, kept = serial.submit(counted, (1,)), serial.submit(counted, (2,))
+    dropped.cancel()
+    assert calls == [] and kept.result() == 2 and kept.result() == 2 and calls == [2]
+
+
 def test_setting_travels_without_its_memos(thesis_manifest) -> None:
     """What a worker receives: the plant and controllers, with empty memos (a copy made while a
     task fills them would otherwise break mid-way)."""

@@ -17,7 +17,7 @@ from typing import Any
 
 from .observations import Observations
 from .predict import Setting
-from .search import Cancelled, Progress, Task, task_cost
+from .search import Cancelled, Pending, Progress, Task, task_cost
 
 __all__ = ["DaskRunner"]
 
@@ -48,6 +48,7 @@ class DaskRunner:
         self._progress, self._cancelled, self._poll = progress, cancelled, poll_seconds
         # once to every worker: the observations hold every window's samples
         self._data = client.scatter([setting, obs], broadcast=True, hash=False)
+        self._submitted: list[Any] = []
 
     def step(self, fraction: float, message: str) -> None:
         if self._cancelled is not None and self._cancelled():
@@ -90,7 +91,40 @@ class DaskRunner:
             raise
         return results
 
+    def submit(self, fn: Task, task: tuple[Any, ...]) -> Pending:
+        # ahead of every fit of the stages that follow: it is the long one they overlap with
+        future = self.client.submit(_call, fn, *self._data, *task, pure=False, priority=10_000)
+        self._submitted.append(future)
+        return _Submitted(self, future)
+
     def close(self) -> None:
-        """Let the workers drop the scattered data."""
-        self.client.cancel(self._data)
+        """Let the workers drop the scattered data (and any submitted task still running)."""
+        self.client.cancel([*self._submitted, *self._data])
+
+
+class _Submitted:
+    """A task of :meth:`DaskRunner.submit`: its result polls for a cancel while it waits."""
+
+    def __init__(self, runner: DaskRunner, future: Any) -> None:
+        self._runner, self._future = runner, future
+
+    def result(self) -> Any:
+        from distributed import wait
+
+        try:
+            while not self._future.done():
+                if self._runner._cancelled is not None and self._runner._cancelled():
+                    raise Cancelled("diagnosis cancelled")
+                try:
+                    with self._runner.client.as_current():
+                        wait([self._future], timeout=self._runner._poll)
+                except TimeoutError:
+                    pass
+            return self._future.result()
+        except BaseException:
+            self.cancel()
+            raise
+
+    def cancel(self) -> None:
+        self._runner.client.cancel([self._future])
 

@@ -29,6 +29,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from refbike.dynamics.controllers import ModelMatching, SilController, SilOnly
 from refbike.dynamics.matching import solve_reference
@@ -43,15 +44,16 @@ from .localise import localise
 from .observations import Observations, collect_observations
 from .predict import Model, Prediction, Setting, estimator_bias
 from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma
-from .search import SIGNIFICANT_BIC, Cancelled, FitRunner, Progress, SerialRunner, search, speed_evidence
+from .search import SIGNIFICANT_BIC, Cancelled, FitRunner, Pending, Progress, SerialRunner, search, speed_evidence
 from .uncertainty import (
     ParameterSpread,
     UncertaintyNull,
     component_checks,
+    null_fit,
     null_sentence,
+    null_start,
     parameter_spread,
     spread_shares,
-    uncertainty_null,
 )
 
 __all__ = ["diagnose", "setting_from_experiment", "comparison", "explanation", "Cancelled", "SIGNIFICANT_BIC",
@@ -330,14 +332,36 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
     nominal = _nominal_fit(runner, setting, obs, use_speed)
     spread = parameter_spread(setting, obs, nominal, use_speed)
     mismatch = localise(obs, nominal.prediction, spread=spread.columns if spread is not None else ())
-    found = search(runner, setting, obs, single_components(experiment.plant, parameters), nominal.extra["bias"], use_speed)
+    # the null's fit (the longest single task) starts as soon as the pairs are fitted and runs
+    # beside the growth, the leaders, the refits without each component and the held-out refits;
+    # a later stage can change its start (a parameter-only fit with a lower criterion), and then
+    # it is submitted again from the new start, so the null is always the one from the start
+    # the finished search gives
+    costs: dict[bytes, float] = {}
+    null_task: list[tuple[NDArray[np.float64], Pending]] = []
+
+    def submit_null(fits: Sequence[FitResult]) -> None:
+        if spread is None:
+            return
+        x0 = null_start(setting, obs, nominal, spread, use_speed, fits, costs)
+        if null_task and np.array_equal(null_task[0][0], x0):
+            return
+        if null_task:
+            null_task.pop()[1].cancel()
+        null_task.append((x0, runner.submit(null_fit, (nominal, spread, use_speed, x0))))
+
+    found = search(runner, setting, obs, single_components(experiment.plant, parameters), nominal.extra["bias"], use_speed,
+                   on_fits=submit_null)
     winner = found.leaders[0]
     null = checks = None
     if spread is not None:
         runner.step(0.93, "fitting the plant's parameters within their stated uncertainty")
-        null = uncertainty_null(setting, obs, nominal, spread, use_speed, starts=found.ranked)
+        submit_null(found.ranked)
         checks = component_checks(setting, obs, winner, spread, use_speed)
     runner.step(0.95, "checking the winner on held-out trials")
+    checked = held_out(runner, setting, obs, winner, nominal, use_speed)
+    if null_task:
+        null = null_task[0][1].result()
     runner_up = _alternative(winner, found.leaders[1:])
     verdict = _verdict(winner, runner_up, nominal, mismatch, null, checks or ())
     report: dict[str, Any] = {
@@ -345,7 +369,7 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
         "mismatch": mismatch,
         "ranking": [_entry(setting, f, nominal) for f in found.ranked[:N_RANKED]],
         "fit": {"nominal": nominal.errors, "best": winner.errors},
-        "held_out": held_out(runner, setting, obs, winner, nominal, use_speed),
+        "held_out": checked,
         "comparison": comparison(obs, nominal.prediction, winner.prediction),
         "observations": {"weave": len(obs.weave), "bode": len(obs.bode), "rejected_windows": obs.rejected,
                          "scatter": obs.scatter, "speed_evidence": use_speed},

@@ -27,7 +27,7 @@ from .observations import Observations
 from .predict import Setting, estimator_bias, predict
 from .prior import sigmas_from_stated, symmetric_sigma
 
-__all__ = ["SIGNIFICANT_BIC", "Cancelled", "Progress", "FitRunner", "SerialRunner", "SearchResult", "search",
+__all__ = ["SIGNIFICANT_BIC", "Cancelled", "Progress", "Pending", "FitRunner", "SerialRunner", "SearchResult", "search",
            "speed_evidence", "fit_l4l", "task_cost"]
 
 #: a model must lower the BIC by this much to count as an explanation (strong evidence)
@@ -55,8 +55,22 @@ class Cancelled(Exception):
     """The caller asked the diagnosis to stop."""
 
 
+class Pending(Protocol):
+    """One submitted task (:meth:`FitRunner.submit`)."""
+
+    def result(self) -> Any:
+        """The task's value (waits for it); re-raises its exception."""
+
+    def cancel(self) -> None:
+        """Drop the task (its value is not wanted)."""
+
+
 class FitRunner(Protocol):
     """Runs a stage's independent fits and reports progress (and checks for a cancel) per fit."""
+
+    def submit(self, fn: Task, task: tuple[Any, ...]) -> Pending:
+        """``fn(setting, obs, *task)``, run beside the maps that follow until its ``result()`` is
+        asked for (a long fit that does not depend on them overlaps with them)."""
 
     def step(self, fraction: float, message: str) -> None:
         """Report progress; raises :class:`Cancelled` when the caller asked to stop."""
@@ -97,6 +111,25 @@ class SerialRunner:
             self.step(lo + (hi - lo) * i / max(len(tasks), 1), label)
             out.append(fn(self.setting, self.obs, *task))
         return out
+
+    def submit(self, fn: Task, task: tuple[Any, ...]) -> Pending:
+        return _Deferred(fn, self.setting, self.obs, task)
+
+
+class _Deferred:
+    """A task run in this process when its value is first asked for (never, if cancelled)."""
+
+    def __init__(self, fn: Task, setting: Setting, obs: Observations, task: tuple[Any, ...]) -> None:
+        self._call: Callable[[], Any] | None = lambda: fn(setting, obs, *task)
+        self._value: Any = None
+
+    def result(self) -> Any:
+        if self._call is not None:
+            self._value, self._call = self._call(), None
+        return self._value
+
+    def cancel(self) -> None:
+        self._call = None
 
 
 def task_cost(task: tuple[Any, ...]) -> float:
@@ -302,7 +335,8 @@ def _simplest_first(runner: FitRunner, setting: Setting, obs: Observations, lead
 
 
 def search(runner: FitRunner, setting: Setting, obs: Observations, comps: Sequence[Component],
-           bias0: NDArray[np.complex128], use_speed: bool) -> SearchResult:
+           bias0: NDArray[np.complex128], use_speed: bool,
+           on_fits: Callable[[Sequence[FitResult]], None] | None = None) -> SearchResult:
     """Search the explanations made of ``comps`` (see the module docstring).
 
     Parameters
@@ -317,10 +351,18 @@ def search(runner: FitRunner, setting: Setting, obs: Observations, comps: Sequen
         The estimator bias under the nominal model.
     use_speed : bool
         Whether the logged speed enters the fit (:func:`speed_evidence`).
+    on_fits : callable(fits), optional
+        Called with every fit so far, by BIC, after the pairs and again once the model has grown
+        (before the leaders are refitted), so a caller can submit work that needs them to run
+        beside the stages that follow.
     """
     singles = _singles(runner, setting, obs, comps, bias0, use_speed)
     fits = _by_bic(list(singles) + _pairs(runner, singles, use_speed))
+    if on_fits is not None:
+        on_fits(fits)
     fits = sorted(fits + _grow(runner, setting, obs, fits[0], comps, use_speed), key=lambda f: f.bic)
+    if on_fits is not None:
+        on_fits(fits)
     leaders = _simplest_first(runner, setting, obs, _leaders(runner, fits, use_speed), fits, use_speed)
     labels = {f.hypothesis.label for f in leaders}
     return SearchResult(leaders, leaders + [f for f in fits if f.hypothesis.label not in labels])

@@ -51,7 +51,7 @@ from .observations import Observations
 from .predict import Prediction, Setting, estimator_bias, predict
 from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma, symmetric_sigma, uncertain_parameters
 
-__all__ = ["ParameterSpread", "UncertaintyNull", "parameter_spread", "uncertainty_null", "component_checks",
+__all__ = ["ParameterSpread", "UncertaintyNull", "parameter_spread", "uncertainty_null", "null_start", "null_fit", "component_checks",
            "spread_shares", "null_sentence", "describe_value", "WITHIN_CRITERION", "NULL_MAX_NFEV"]
 
 #: a component whose signature leaves less than this (chi-square units) beyond the parameter
@@ -205,6 +205,18 @@ def uncertainty_null(setting: Setting, obs: Observations, nominal: FitResult, sp
     made of parameter errors only (its values, the other parameters at the linear solution), so
     the null is never worse than a parameter-only hypothesis the search met; fits with the
     nominal estimator bias, then refits once with the fitted model's own bias (like for like).
+    The two halves, :func:`null_start` (cheap) and :func:`null_fit` (the fits: a task a runner
+    can run beside other work), give the same null.
+    """
+    return null_fit(setting, obs, nominal, spread, use_speed, null_start(setting, obs, nominal, spread, use_speed, starts))
+
+
+def null_start(setting: Setting, obs: Observations, nominal: FitResult, spread: ParameterSpread, use_speed: bool,
+               starts: Sequence[FitResult] = (), costs: dict[bytes, float] | None = None) -> NDArray[np.float64]:
+    """The start of :func:`uncertainty_null`'s fit (SI units, one value per ``spread.names``).
+
+    ``costs``: a memo of each candidate's criterion (by its values' bytes), filled here, so the
+    start can be found again with more ``starts`` without predicting the same candidates twice.
     """
     plant = setting.nominal
     comps = tuple(Component.parameter_error(plant, n) for n in spread.names)
@@ -230,7 +242,25 @@ def uncertainty_null(setting: Setting, obs: Observations, nominal: FitResult, sp
         r = residuals(obs, predict(setting, hyp.model(x), obs, bias), use_speed)
         return robust_chi2(r) + robust_chi2(prior_rows(plant, prior_terms(plant, hyp), x))
 
-    x0 = min(candidates, key=cost) if len(candidates) > 1 else linear
+    memo = {} if costs is None else costs
+
+    def memo_cost(x: NDArray[np.float64]) -> float:
+        key = x.tobytes()
+        if key not in memo:
+            memo[key] = cost(x)
+        return memo[key]
+
+    return min(candidates, key=memo_cost) if len(candidates) > 1 else linear
+
+
+def null_fit(setting: Setting, obs: Observations, nominal: FitResult, spread: ParameterSpread, use_speed: bool,
+             x0: NDArray[np.float64]) -> UncertaintyNull:
+    """:func:`uncertainty_null` from the start ``x0`` (:func:`null_start`)."""
+    plant = setting.nominal
+    comps = tuple(Component.parameter_error(plant, n) for n in spread.names)
+    hyp = Hypothesis(comps)
+    r0 = residuals(obs, nominal.prediction, use_speed)
+    bias = nominal.extra.get("bias")
     fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=x0, max_nfev=NULL_MAX_NFEV)
     own = estimator_bias(setting, hyp.model(fit.x), obs)
     refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x, max_nfev=NULL_MAX_NFEV)
