@@ -100,6 +100,8 @@ _ran: set[str] = set()
 
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    if getattr(report, "context", None) is not None:
+        return  # a subtest's report: its time is inside the test's own call report
     nodeid = _plain(report.nodeid)
     _timed[nodeid] = _timed.get(nodeid, 0.0) + report.duration
     if report.when == "call":
