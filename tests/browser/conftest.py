@@ -118,6 +118,18 @@ def page(browser, server):
     assert not pg.errors, f"JavaScript errors on the page: {pg.errors}"
 
 
+def csrf(pg) -> str:
+    """The session's CSRF token (the cookie the pages echo in ``X-CSRF-Token``)."""
+    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
+
+
+def get_json(pg, path: str):
+    """GET ``path`` as the page's user; fails the test with the status and body unless it is 2xx."""
+    r = pg.request.get(path)
+    assert r.ok, f"GET {path}: {r.status} {r.text()}"
+    return r.json()
+
+
 def login(pg, server) -> None:
     pg.goto("/#/login")
     pg.get_by_label("User name").fill(server.username)

@@ -13,15 +13,9 @@ import re
 from pathlib import Path
 
 import pytest
-from conftest import THESIS_DATA, login, shot, wait_ready
+from conftest import THESIS_DATA, csrf, get_json, login, shot, wait_ready
 
 pytestmark = pytest.mark.browser
-
-
-def _api(pg, path):
-    r = pg.request.get(path)
-    assert r.ok, f"GET {path}: {r.status} {r.text()}"
-    return r.json()
 
 
 def test_login_edit_parameter_history_and_diff(page, server):
@@ -37,7 +31,7 @@ def test_login_edit_parameter_history_and_diff(page, server):
     shot(page, "02-bicycles")
 
     bike = server.ids["thesis"]
-    before = _api(page, f"/api/bicycles/{bike}")["current"]
+    before = get_json(page, f"/api/bicycles/{bike}")["current"]
     page.goto(f"/#/bicycle?id={bike}")
     wait_ready(page, "bicycle")
     lam = page.locator("#param-lam")
@@ -51,7 +45,7 @@ def test_login_edit_parameter_history_and_diff(page, server):
     page.get_by_role("button", name="Save as new revision").click()
     page.locator("h1 .badge", has_text=f"version {before['version'] + 1}").wait_for()
 
-    after = _api(page, f"/api/bicycles/{bike}")["current"]
+    after = get_json(page, f"/api/bicycles/{bike}")["current"]
     assert after["document"]["parameters"]["c"] == 0.079
     # the rounded degrees on screen were not written back: every other value is bit-identical
     for k, v in before["document"]["parameters"].items():
@@ -71,7 +65,7 @@ def test_login_edit_parameter_history_and_diff(page, server):
     page.get_by_role("button", name="Save as new revision").click()
     page.get_by_role("alert").filter(has_text="mB").wait_for()
     assert "invalid" in page.locator("#param-mB").get_attribute("class")
-    assert _api(page, f"/api/bicycles/{bike}")["head_version"] == after["version"]
+    assert get_json(page, f"/api/bicycles/{bike}")["head_version"] == after["version"]
 
     # an unusual value is saved, and the save's warning stays beside its field (issue 16, item 3)
     page.reload()
@@ -84,11 +78,11 @@ def test_login_edit_parameter_history_and_diff(page, server):
     note.wait_for()
     assert "trails are usually" in note.inner_text() and "warned" in page.locator("#param-c").get_attribute("class")
     # the thesis bicycle is shared by the later page tests: bring its measured trail back as a new revision
-    head = _api(page, f"/api/bicycles/{bike}")["head_version"]
-    r = page.request.post(f"/api/bicycles/{bike}/restore", headers={"X-CSRF-Token": _csrf(page)},
+    head = get_json(page, f"/api/bicycles/{bike}")["head_version"]
+    r = page.request.post(f"/api/bicycles/{bike}/restore", headers={"X-CSRF-Token": csrf(page)},
                           data={"version": before["version"], "base_version": head, "message": "test: measured trail back"})
     assert r.ok, r.text()
-    assert _api(page, f"/api/bicycles/{bike}")["current"]["document"]["parameters"] == before["document"]["parameters"]
+    assert get_json(page, f"/api/bicycles/{bike}")["current"]["document"]["parameters"] == before["document"]["parameters"]
 
 
 def _trace(pg, div, **meta):
@@ -105,7 +99,7 @@ def test_designer_plots_change_with_the_values(page, server):
     page.wait_for_function("() => document.getElementById('designer-eig')?.data?.length > 0")
     shot(page, "04-designer")
     # the thesis Table 3-1 reference, solved at 5 m/s, is the default
-    preview = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": _csrf(page)}, data={
+    preview = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": csrf(page)}, data={
         "bicycle_id": server.ids["thesis"], "changes": {"c": 0.0763}, "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"],
         "solve_at": 5, "speeds": "0.5:8:76"}).json()
     ref_im = _trace(page, "designer-eig", system="reference", part="imag", track=0)
@@ -124,7 +118,7 @@ def test_designer_plots_change_with_the_values(page, server):
         arg=before)
     solved = page.evaluate("() => JSON.parse(document.getElementById('page').dataset.solved)")
     assert solved["changes"]["c"] == pytest.approx(0.07)
-    check = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": _csrf(page)}, data={**solved, "speeds": "0.5:8:76"}).json()
+    check = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": csrf(page)}, data={**solved, "speeds": "0.5:8:76"}).json()
     after = _trace(page, "designer-eig", system="reference", part="imag", track=0)
     assert after["y"] == pytest.approx([r[0] for r in check["eigen"]["reference"]["imag"]], abs=1e-9)
     # at the solve speed the matched loop equals the reference (no SIL): the residual plot is there too
@@ -139,10 +133,6 @@ def test_designer_plots_change_with_the_values(page, server):
     page.locator("#design-suggestions tbody tr").first.get_by_role("button").click()
     page.locator("#design-status .badge", has_text="solved").wait_for()
     shot(page, "06-designer-suggested")
-
-
-def _csrf(pg):
-    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
 
 
 @pytest.mark.skipif(not (THESIS_DATA / "impulse").exists(), reason=f"{THESIS_DATA} is not present")
@@ -218,7 +208,7 @@ def test_upload_recording_trial_view_and_review(page, server, tmp_path):
     mine = [r for r in rows if r["trial_id"] == str(trial_id)]
     assert mine and {r["bike"] for r in mine} == {"real"}
     assert all(r["bike"] in ("real", "simulated") for r in rows)
-    served = _api(page, "/api/plots/review")
+    served = get_json(page, "/api/plots/review")
     assert len(rows) == len(served["weave"]) + len(served["bode"])
     simulated = {str(m["trial_id"]) for k in ("weave", "bode") for m in served[k] if m.get("simulated")}
     assert {r["trial_id"] for r in rows if r["bike"] == "simulated"} == simulated

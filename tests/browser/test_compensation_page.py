@@ -10,7 +10,7 @@ takes minutes; what follows it is what is tested here). Plotted numbers are read
 from __future__ import annotations
 
 import pytest
-from conftest import THESIS_DATA, login, shot, wait_ready
+from conftest import THESIS_DATA, csrf, login, shot, wait_ready
 
 pytestmark = pytest.mark.browser
 
@@ -21,10 +21,6 @@ REPORT = {
                  "error_before": 0.5, "error_after": 0.1, "errors": {},
                  "effects": [{"effect": "motor_torque_gain", "parameters": {"k": 0.85}, "ci95": {"k": [0.8, 0.9]}, "scope": "all"}]}],
 }
-
-
-def _csrf(pg):
-    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
 
 
 def _succeeded_run(server, trial_id: int) -> int:
@@ -58,7 +54,7 @@ def _traces(pg, div):
 @pytest.mark.skipif(not LOG.exists(), reason=f"{LOG} is not present")
 def test_compensate_check_push_page_and_review(page, server):
     login(page, server)
-    r = page.request.post("/api/trials", headers={"X-CSRF-Token": _csrf(page)},
+    r = page.request.post("/api/trials", headers={"X-CSRF-Token": csrf(page)},
                           multipart={"file": {"name": LOG.name, "mimeType": "text/plain", "buffer": LOG.read_bytes()}})
     assert r.status == 201, r.text()
     tid = r.json()["id"]

@@ -8,22 +8,12 @@ import io
 import re
 
 import pytest
-from conftest import THESIS_DATA, login, wait_ready
+from conftest import THESIS_DATA, csrf, get_json, login, wait_ready
 from layout import shots_at_widths
 
 pytestmark = pytest.mark.browser
 
 SNAKE = re.compile(r"\b[a-z]+_[a-z_]+\b")
-
-
-def _csrf(pg):
-    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
-
-
-def _get(pg, path):
-    r = pg.request.get(path)
-    assert r.ok, f"GET {path}: {r.status} {r.text()}"
-    return r.json()
 
 
 def _download(pg, selector) -> tuple[str, str]:
@@ -87,7 +77,7 @@ def test_designer_groups_parameters_names_modes_and_clears_stale_results(page, s
     _all_roots_on_axes(page, "designer-eig")
     body = {"bicycle_id": server.ids["thesis"], "changes": {"c": 0.0763}, "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"],
             "solve_at": 5, "speeds": "0.5:8:76", "sil": None}
-    preview = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": _csrf(page)}, data=body).json()
+    preview = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": csrf(page)}, data=body).json()
     labels = preview["eigen"]["reference"]["labels"]
     for t in traces:
         if t["meta"].get("system") == "reference":
@@ -109,7 +99,7 @@ def test_designer_groups_parameters_names_modes_and_clears_stale_results(page, s
     # each speed: violations grouped by constraint with the speed range and the worst margin; no "null"
     page.locator("#solve-mode").select_option("each_speed")
     page.locator("#design-status .badge", has_text="solved").wait_for()
-    each = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": _csrf(page)},
+    each = page.request.post("/api/plots/design-preview", headers={"X-CSRF-Token": csrf(page)},
                              data={**body, "solve_at": "each_speed"}).json()
     constraints = {v["constraint"] for v in each["feasibility"]["violations"]}
     items = page.locator("#violations li")
@@ -127,7 +117,7 @@ def test_bicycle_eigenvalues_by_mode_with_critical_speeds_and_download(page, ser
     ready(page)
     for width, found in shots_at_widths(page, "bicycle", ready).items():
         assert not found, (width, found)
-    e = _get(page, f"/api/bicycles/{bike}/eigenvalues?speeds=0:10:101")
+    e = get_json(page, f"/api/bicycles/{bike}/eigenvalues?speeds=0:10:101")
     marks = page.evaluate("() => JSON.parse(document.getElementById('page').dataset.critical)")
     assert {m["mode"]: m["speed"] for m in marks} == pytest.approx({"weave": e["weave_speed"], "capsize": e["capsize_speed"]})
     assert e["weave_speed"] == pytest.approx(4.29, abs=0.01)  # the benchmark's weave speed (Meijaard et al. 2007)
@@ -144,7 +134,7 @@ def test_bicycle_eigenvalues_by_mode_with_critical_speeds_and_download(page, ser
     assert float(rows[1 + i][4]) == pytest.approx(e["modes"]["castor"][i][0])
 
     # item 3: the editor checks while typing; an impossible value is marked at its field and not saved
-    head = _get(page, f"/api/bicycles/{bike}")["head_version"]
+    head = get_json(page, f"/api/bicycles/{bike}")["head_version"]
     page.locator("#param-mB").fill("-3")
     page.locator("#check-mB .bad", has_text="impossible").wait_for()
     assert "invalid" in page.locator("#param-mB").get_attribute("class")
@@ -153,7 +143,7 @@ def test_bicycle_eigenvalues_by_mode_with_critical_speeds_and_download(page, ser
     page.locator("#check-IRxx .warn", has_text="triangle").wait_for()
     page.get_by_role("button", name="Save as new revision").click()
     page.get_by_role("alert").filter(has_text="physically impossible").wait_for()
-    assert _get(page, f"/api/bicycles/{bike}")["head_version"] == head
+    assert get_json(page, f"/api/bicycles/{bike}")["head_version"] == head
     page.locator("#param-mB").fill("85")
     page.wait_for_function("() => !document.querySelector('#check-mB .bad')")
     assert page.locator("#check-IRyy .warn").count() >= 1
@@ -164,7 +154,7 @@ def test_trial_windows_readable_zoomable_and_nudged_from_the_keyboard(page, serv
     """Item 12."""
     log = THESIS_DATA / "impulse" / "eigen_mm_sil6.5n2_12.6kph.log"
     login(page, server)
-    r = page.request.post("/api/trials", headers={"X-CSRF-Token": _csrf(page)},
+    r = page.request.post("/api/trials", headers={"X-CSRF-Token": csrf(page)},
                           multipart={"file": {"name": log.name, "mimeType": "text/plain", "buffer": log.read_bytes()}})
     assert r.status == 201, r.text()
     tid = r.json()["id"]
@@ -173,7 +163,7 @@ def test_trial_windows_readable_zoomable_and_nudged_from_the_keyboard(page, serv
     ready(page)
     for width, found in shots_at_widths(page, "trial", ready).items():
         assert not found, (width, found)
-    series = _get(page, f"/api/plots/trials/{tid}/series")
+    series = get_json(page, f"/api/plots/trials/{tid}/series")
     n = len(series["windows"])
     assert n >= 3
     # every row and the buttons under the table are on the page, none in a small scrolling box
@@ -201,7 +191,7 @@ def test_trial_windows_readable_zoomable_and_nudged_from_the_keyboard(page, serv
     page.locator("#windows-pending").wait_for()
     page.locator("#apply-windows").click()
     page.wait_for_function("() => document.getElementById('page').dataset.windowsFrom === 'stored'")
-    kept = _get(page, f"/api/trials/{tid}/windows")["current"]["windows"]
+    kept = get_json(page, f"/api/trials/{tid}/windows")["current"]["windows"]
     assert kept[1] == [w["start"] + 20, w["stop"] + 20]
     assert kept[0] == [series["windows"][0]["start"], series["windows"][0]["stop"]]
     page.locator("#zoom-all").click()
@@ -252,7 +242,7 @@ def test_push_shows_the_safety_gate_and_one_table_hash(page, server):
         page.locator("#push-status .ok", has_text="succeeded").wait_for(timeout=60_000)
         # the simulated bike goes away with this test: retire it so no later page probes a dead port
         dev = next(d for d in page.request.get("/api/devices").json() if d["name"] == name)
-        r = page.request.patch(f"/api/devices/{dev['id']}", headers={"X-CSRF-Token": _csrf(page)}, data={"version": dev["version"], "retired": True})
+        r = page.request.patch(f"/api/devices/{dev['id']}", headers={"X-CSRF-Token": csrf(page)}, data={"version": dev["version"], "retired": True})
         assert r.ok, r.text()
     push = page.request.get("/api/pushes").json()[0]
     # the gate's report on a push that passed: each check with its value and limit
@@ -324,9 +314,9 @@ def test_first_user_from_upload_to_a_printable_diagnosis(page, server):
     page.locator("#meta-notes").fill("renamed on the laptop: eigen_mm 7.2 kph")
     page.locator("#meta-save").click()
     page.wait_for_function("() => document.getElementById('page')?.dataset.ready === 'trial' && !document.getElementById('meta-unknown')")
-    fixed = _get(page, f"/api/trials/{bad}")
+    fixed = get_json(page, f"/api/trials/{bad}")
     assert (fixed["kind"], fixed["controller"], fixed["speed_mps"]) == ("impulse", "mm", 2.0)
-    (event,) = _get(page, f"/api/trials/{bad}/history")
+    (event,) = get_json(page, f"/api/trials/{bad}/history")
     assert event["detail"]["old"]["kind"] is None and event["detail"]["new"]["kind"] == "impulse"
     page.locator("#meta-history summary").click()
     assert "unknown" not in page.locator("#meta-history").inner_text() and "impulse" in page.locator("#meta-history").inner_text()

@@ -3,15 +3,11 @@
 from __future__ import annotations
 
 import pytest
-from conftest import login, shot, wait_ready
+from conftest import csrf, login, shot, wait_ready
 
 from device_bridge.simbike.testing import running_simbike
 
 pytestmark = pytest.mark.browser
-
-
-def _csrf(pg):
-    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
 
 
 def test_record_a_trial_from_the_page(page, server):
@@ -19,7 +15,7 @@ def test_record_a_trial_from_the_page(page, server):
         port = url.rsplit(":", 1)[1]
         login(page, server)
         name = f"ui-simbike-{port}"
-        r = page.request.post("/api/devices", headers={"X-CSRF-Token": _csrf(page)},
+        r = page.request.post("/api/devices", headers={"X-CSRF-Token": csrf(page)},
                               data={"name": name, "serial_url": url})
         assert r.status == 201, r.text()
         page.goto("/#/trials")

@@ -4,22 +4,12 @@ after a reload). Pixel coordinates come from the plot's own x axis; waits are on
 from __future__ import annotations
 
 import pytest
-from conftest import THESIS_DATA, login, shot, wait_ready
+from conftest import THESIS_DATA, csrf, get_json, login, shot, wait_ready
 
 pytestmark = pytest.mark.browser
 
 LOG = THESIS_DATA / "impulse" / "eigen_normal_sil6.5n2_12.6kph.log"
 MOVE_ROWS = 300
-
-
-def _csrf(pg):
-    return next(c["value"] for c in pg.context.cookies() if c["name"] == "refbike_csrf")
-
-
-def _get(pg, path):
-    r = pg.request.get(path)
-    assert r.ok, f"GET {path}: {r.status} {r.text()}"
-    return r.json()
 
 
 def _edge_pixel(pg, t):
@@ -38,15 +28,15 @@ def test_drag_a_window_edge_keeps_the_window(page, server):
     if not LOG.exists():
         pytest.skip(f"{LOG} is not present")
     login(page, server)
-    r = page.request.post("/api/trials", headers={"X-CSRF-Token": _csrf(page)},
+    r = page.request.post("/api/trials", headers={"X-CSRF-Token": csrf(page)},
                           multipart={"file": {"name": LOG.name, "mimeType": "text/plain", "buffer": LOG.read_bytes()}})
     assert r.status == 201, r.text()
     tid = r.json()["id"]
-    assert _get(page, f"/api/trials/{tid}/windows")["current"] is None
+    assert get_json(page, f"/api/trials/{tid}/windows")["current"] is None
 
     page.goto(f"/#/trial?id={tid}")
     wait_ready(page, "trial")
-    before = _get(page, f"/api/plots/trials/{tid}/series")
+    before = get_json(page, f"/api/plots/trials/{tid}/series")
     assert before["windows_from"] == "detected" and before["windows"]
     first = before["windows"][0]
     dt = 1 / before["sample_rate_hz"]
@@ -69,7 +59,7 @@ def test_drag_a_window_edge_keeps_the_window(page, server):
     # stored through the API: the dragged edge moved (mouse events land on whole pixels: within two pixels'
     # worth of rows), the start and the other windows kept
     rows_per_px = MOVE_ROWS / (end["x"] - start["x"])
-    kept = _get(page, f"/api/trials/{tid}/windows")["current"]
+    kept = get_json(page, f"/api/trials/{tid}/windows")["current"]
     assert kept["created_by_name"] == server.username
     assert kept["windows"][0][0] == first["start"]
     assert kept["windows"][0][1] == pytest.approx(first["stop"] + MOVE_ROWS, abs=2 * rows_per_px + 1)
@@ -80,7 +70,7 @@ def test_drag_a_window_edge_keeps_the_window(page, server):
     assert page.evaluate("() => document.getElementById('trial-series')._fullLayout.xaxis.range.slice()") == pytest.approx(range_before)
 
     # the plotted fitted curve is the refit over the stored window
-    after = _get(page, f"/api/plots/trials/{tid}/series")
+    after = get_json(page, f"/api/plots/trials/{tid}/series")
     assert after["windows_from"] == "stored" and after["windows"][0]["source"] == "manual"
     assert after["windows"][0]["original"] == {"start": first["start"], "stop": first["stop"], "source": first["source"]}
     fitted_after = _fitted(page)
@@ -105,5 +95,5 @@ def test_drag_a_window_edge_keeps_the_window(page, server):
     # back to the detected windows: a new row, the adjustment stays in the history
     page.locator("#detected-windows").click()
     page.wait_for_function("""() => document.getElementById('page').dataset.windowsFrom === 'detected'""")
-    hist = _get(page, f"/api/trials/{tid}/windows")["history"]
+    hist = get_json(page, f"/api/trials/{tid}/windows")["history"]
     assert [h["windows"] for h in hist] == [kept["windows"], None]
