@@ -27,8 +27,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 import uuid
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator, Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -353,3 +354,17 @@ def seed_world(env: Env) -> dict[str, Any]:
             "push": push["id"], "analysis": analysis["id"], "run": run["id"], "job": job["id"]}
 
 
+def poll_job(env: Env, job_id: int, until: set[str] | Callable[[dict[str, Any]], bool], timeout: float = 60,
+             interval: float = 0.05) -> dict[str, Any]:
+    """``GET /api/jobs/{job_id}`` as a viewer until ``until`` holds: a set of statuses, or a test of
+    the job document (which may itself assert). Fails the test after ``timeout`` s with the last
+    document seen."""
+    done = (lambda job: job["status"] in until) if isinstance(until, set) else until
+    deadline = time.monotonic() + timeout
+    job: dict[str, Any] = {}
+    while time.monotonic() < deadline:
+        job = env.client.get(f"/api/jobs/{job_id}", headers=env.h("viewer")).json()
+        if done(job):
+            return job
+        time.sleep(interval)
+    raise AssertionError(f"job {job_id} did not reach {until} in {timeout} s: {job}")

@@ -11,12 +11,12 @@ from collections.abc import Iterator
 
 import pytest
 from sqlalchemy import func, select
-from test_jobs_main import poll_job, worker_process
+from test_jobs_main import worker_process
 
 from device_bridge.simbike.testing import running_simbike
 from refbike.service.job_queue import temp_prefix
 from refbike.store.models import Analysis, Job
-from svc_support import BENCHMARK_DOC, Env, teensy_log
+from svc_support import BENCHMARK_DOC, Env, poll_job, teensy_log
 
 
 def _count(env: Env, model) -> int:
@@ -98,15 +98,11 @@ def simbike() -> Iterator[str]:
 
 
 def _recording_started(env: Env, job_id: int, timeout: float = 60) -> dict:
-    deadline = time.monotonic() + timeout
-    job: dict = {}
-    while time.monotonic() < deadline:
-        job = env.client.get(f"/api/jobs/{job_id}", headers=env.h("viewer")).json()
-        if job["status"] == "running" and (job.get("result") or {}).get("rows", 0) > 0:
-            return job
+    def started(job: dict) -> bool:
         assert job["status"] in ("queued", "running"), job
-        time.sleep(0.1)
-    raise AssertionError(f"recording {job_id} did not start: {job}")
+        return job["status"] == "running" and (job.get("result") or {}).get("rows", 0) > 0
+
+    return poll_job(env, job_id, started, timeout=timeout, interval=0.1)
 
 
 def _partial_files(env: Env, job_id: int) -> list[str]:

@@ -13,7 +13,7 @@ from refbike.service import job_queue
 from refbike.service.job_params import JOB_PARAMS
 from refbike.service.job_queue import JOB_KIND_NAMES, submit_job
 from refbike.service.jobs import JOB_KINDS, JobContext, JobFailed, Worker, run_one
-from svc_support import BENCHMARK_DOC, Env, make_env
+from svc_support import BENCHMARK_DOC, Env, make_env, poll_job
 
 _runs: collections.Counter = collections.Counter()
 _lock = threading.Lock()
@@ -54,16 +54,6 @@ def _test_kinds(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.setitem(JOB_KINDS, name, fn)
         monkeypatch.setitem(JOB_PARAMS, name, schema)
     monkeypatch.setattr(job_queue, "JOB_KIND_NAMES", JOB_KIND_NAMES | {"test_count", "test_wait", "test_fail"})
-
-
-def _poll(env: Env, job_id: int, statuses: set[str], timeout: float = 30) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        job = env.client.get(f"/api/jobs/{job_id}", headers=env.h("viewer")).json()
-        if job["status"] in statuses:
-            return job
-        time.sleep(0.02)
-    raise AssertionError(f"job {job_id} did not reach {statuses}: {job}")
 
 
 def test_sensitivity_job_runs_with_progress_and_result(env: Env) -> None:
@@ -112,10 +102,10 @@ def test_cancel_a_running_job(env: Env) -> None:
     worker = Worker(env.sessions(), threads=1, poll_seconds=0.02)
     worker.start()
     try:
-        _poll(env, job_id, {"running"})
+        poll_job(env, job_id, {"running"}, timeout=30)
         r = env.client.post(f"/api/jobs/{job_id}/cancel", headers=env.h("designer"))
         assert r.status_code == 200 and r.json()["cancel_requested"] is True
-        done = _poll(env, job_id, {"cancelled", "failed", "succeeded"})
+        done = poll_job(env, job_id, {"cancelled", "failed", "succeeded"}, timeout=30)
         assert done["status"] == "cancelled" and done["progress"] == 0.5
     finally:
         worker.stop()
@@ -162,7 +152,7 @@ def test_in_process_worker_runs_jobs_of_the_app(migrated_url: str) -> None:
         c, h = env.client, env.h("designer")
         bid = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()["id"]
         job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bid, "speeds": [3.0]}}, headers=h).json()
-        assert _poll(env, job["id"], {"succeeded", "failed"})["status"] == "succeeded"
+        assert poll_job(env, job["id"], {"succeeded", "failed"}, timeout=30)["status"] == "succeeded"
 
 
 def test_registered_kinds() -> None:

@@ -6,13 +6,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import pytest
 
-from svc_support import BENCHMARK_DOC, Env
+from svc_support import BENCHMARK_DOC, Env, poll_job
 
 
 @contextmanager
@@ -37,17 +36,6 @@ def worker_process(env: Env, **settings: str) -> Iterator[subprocess.Popen]:
             proc.stdout.close()
 
 
-def poll_job(env: Env, job_id: int, statuses: set[str], timeout: float = 90) -> dict:
-    deadline = time.monotonic() + timeout
-    job: dict = {}
-    while time.monotonic() < deadline:
-        job = env.client.get(f"/api/jobs/{job_id}", headers=env.h("viewer")).json()
-        if job["status"] in statuses:
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"job {job_id} did not reach {statuses} in {timeout} s: {job}")
-
-
 @pytest.mark.own_database  # the worker process must see the queued job
 def test_the_worker_process_runs_a_job_submitted_through_the_api(env: Env) -> None:
     assert env.settings.jobs_in_process is False  # only the separate process can run it
@@ -55,7 +43,7 @@ def test_the_worker_process_runs_a_job_submitted_through_the_api(env: Env) -> No
     bid = c.post("/api/bicycles", json={"document": BENCHMARK_DOC}, headers=h).json()["id"]
     job = c.post("/api/jobs", json={"kind": "sensitivity", "params": {"bicycle_id": bid, "speeds": [3.0]}}, headers=h).json()
     with worker_process(env) as proc:
-        done = poll_job(env, job["id"], {"succeeded", "failed", "cancelled"})
+        done = poll_job(env, job["id"], {"succeeded", "failed", "cancelled"}, timeout=90, interval=0.1)
         assert proc.poll() is None, "the worker process exited"
     assert done["status"] == "succeeded", done
     assert set(done["result"]["sensitivity"]) >= {"mB", "IBxx", "c", "w"}
