@@ -119,6 +119,9 @@ def test_checking_the_model_against_trials_gives_nominal_and_best_fit(env: Env) 
     assert out["model"] == [{"effect": "motor_torque_gain", "parameters": {"k": 0.85}}]
     listed = env.client.get(f"/api/diagnosis-runs/{run}/validations", headers=env.h("viewer")).json()
     assert [j["id"] for j in listed] == [job["id"]]
+    # the database picks a run's jobs by the run id in their params: another run lists none of them
+    other = succeeded_run(env, ids[:1], _design(env))
+    assert env.client.get(f"/api/diagnosis-runs/{other}/validations", headers=env.h("viewer")).json() == []
 
 
 # --- the compensated table ---------------------------------------------------------------------

@@ -45,8 +45,9 @@ def create_validation(run_id: IdPath, body: ValidateIn, user: TrialsUser, db: Se
 
 
 def _jobs(db, kind: str, run_id: int) -> list[dict]:
-    return [job_out(j) for j in db.scalars(select(Job).where(Job.kind == kind).order_by(Job.id.desc()).limit(200))
-            if (j.params or {}).get("run_id") == run_id]
+    """The run's jobs of ``kind``, newest first (the run is in the job's params: the database selects them)."""
+    return [job_out(j) for j in db.scalars(select(Job).where(Job.kind == kind, Job.params["run_id"].as_integer() == run_id)
+                                           .order_by(Job.id.desc()))]
 
 
 @router.get("/{run_id}/validations", response_model=list[JobOut], summary="Validation jobs of the run, newest first")
