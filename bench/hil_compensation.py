@@ -83,6 +83,11 @@ class Rig:
         self.transport = transport
         self.folder = folder
         self.trials: list[dict[str, Any]] = []
+        # the simulator runs the nominal parameters exactly: its manifests' plant states no uncertainty (see manifest)
+        plant = json.loads(default_plant_path().read_text())
+        plant.pop("uncertainty", None)
+        self.plant_path = folder / "plant-exact.json"
+        self.plant_path.write_text(json.dumps(plant, indent=1))
 
     def _record(self, rel: str, speed: float, mode: ControllerMode, events: Sequence[tuple[float, Any]], length: float) -> None:
         """Record ``length`` s (simulated) and send each event's message at its time (by the log's rows)."""
@@ -131,11 +136,7 @@ class Rig:
         -0.5-1.8 kg m^2) a concealed motor gain of 0.8 is as well explained by inertias within
         those ranges, and the diagnosis rightly says so (issue 19); this loop tests compensation.
         """
-        plant = json.loads(default_plant_path().read_text())
-        plant.pop("uncertainty", None)
-        plant_path = self.folder / "plant-exact.json"
-        plant_path.write_text(json.dumps(plant, indent=1))
-        doc = {"name": name, "plant": str(plant_path),
+        doc = {"name": name, "plant": str(self.plant_path),
                "controller": {"sil": {"v_avg": THESIS_SIL.v_avg, "k_low": THESIS_SIL.k_low, "k_high": THESIS_SIL.k_high},
                               "matching": {k: (dict(v) if isinstance(v, dict) else v) for k, v in THESIS_MATCHING.items()}},
                "sample_rate_hz": 100, "trials": list(trials)}
@@ -172,7 +173,7 @@ def debiased_weave(manifest: Path, design: ModelMatching, controller: Any, model
     """
     from dataclasses import replace
 
-    from refbike.diagnosis.compensate import _friction_residual
+    from refbike.diagnosis.compensate import residual_coulomb
     from refbike.diagnosis.observations import collect_observations
     from refbike.diagnosis.predict import Setting, estimator_bias
 
@@ -185,8 +186,7 @@ def debiased_weave(manifest: Path, design: ModelMatching, controller: Any, model
         models = {}
         for v in speeds:
             amp = float(np.mean([o.fork_rate_amplitude for o in obs.weave if float(o.speed) == v]))
-            left = _friction_residual(model, compensation, amp) * np.pi * max(amp, 1e-3) / 4.0
-            models[v] = replace(model, coulomb=max(float(left), 0.0))
+            models[v] = replace(model, coulomb=residual_coulomb(model, compensation, amp))
     biases = {id(m): estimator_bias(setting, m, obs)[: len(obs.weave)] for m in {id(m): m for m in models.values()}.values()}
     out: dict[float, list[complex]] = {}
     for k, o in enumerate(obs.weave):

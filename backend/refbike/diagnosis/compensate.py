@@ -68,7 +68,7 @@ from .perturbation import Perturbation, perturbation
 from .predict import Model
 
 __all__ = ["COULOMB_FRACTION", "DiagnosedModel", "diagnosed_model", "CompensationDesign", "design_compensation",
-           "fork_rate_margin", "loop_growth", "tanh_describing_damping", "predicted_weaves",
+           "fork_rate_margin", "loop_growth", "tanh_describing_damping", "residual_coulomb", "predicted_weaves",
            "FRICTION_AMPLITUDES"]
 
 #: share of the estimated Coulomb friction the law cancels (module docstring: the describing-function argument)
@@ -244,6 +244,15 @@ def _friction_residual(model: Model, comp: Compensation, amplitude: float) -> fl
     gain = p.motor_gain / comp.motor_torque_gain * p.fork_scale / comp.fork_encoder_scale
     seen = amplitude * p.fork_scale / comp.fork_encoder_scale
     return coulomb_describing_damping(model.coulomb, amplitude) - gain * tanh_describing_damping(comp.coulomb_tau, comp.coulomb_width, seen)
+
+
+def residual_coulomb(model: Model, comp: Compensation, amplitude: float) -> float:
+    """The Coulomb friction the compensation leaves at steer-rate amplitude ``amplitude``, N m.
+
+    The dry friction whose describing function equals the net damping of the true friction
+    minus its tanh compensation there (0 where the compensation cancels all of it or more).
+    """
+    return max(_friction_residual(model, comp, amplitude) * math.pi * max(amplitude, 1e-3) / 4.0, 0.0)
 
 
 def _loop(nominal: Any, controller: Any, comp: Compensation | None, model: Model, v_true: float, amplitude: float,
