@@ -11,7 +11,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -125,6 +124,8 @@ def frequency_response(loop: ClosedLoop | _ReferencePlant, speed: float, frequen
     frequencies_hz : array_like
         Frequencies, Hz.
     """
+    import control  # here, not at the top: python-control imports matplotlib, about 1 s of every start-up
+
     f = np.asarray(frequencies_hz, dtype=float).reshape(-1)
     A, B = loop.matrices(np.array([speed]))
     C = np.zeros((2, 4))
