@@ -5,9 +5,12 @@ pushed as table schema 2 (an old schema-1 firmware refuses it)."""
 from __future__ import annotations
 
 import copy
+import pickle
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from device_bridge.simbike.firmware import SimulatedFirmware
@@ -20,6 +23,32 @@ from svc_support import MOTOR_REPORT, Env, confirmed_push, succeeded_run, teensy
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "sbw-thesis-2024"
 THESIS_MATCHING = {"changes": {"c": 0.0763}, "dependent": ["IRyy", "IBxx", "IBxz", "IFyy", "zB"], "solve_at": "each_speed"}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_compensation_design_per_module() -> Iterator[None]:
+    """The compensate job's numerics, computed once per distinct input in this module.
+
+    Every test here compensates the same diagnosed model of the same thesis design (on each
+    database): what is tested is the service around it. The job still calls the real
+    ``design_compensation`` (the first call computes it, about 4 s); later calls with equal inputs
+    (the design's plant and gains, the diagnosed model, the options) get a copy of that result. tests/diagnosis/test_compensate.py tests the numerics.
+    """
+    from refbike.service.jobs import compensate as job
+
+    real = job.design_compensation
+    done: dict[bytes, Any] = {}
+
+    def once(design: Any, dm: Any, **kwargs: Any) -> Any:
+        F, G = design.gains(np.arange(0.5, 10.0, 0.25))
+        key = pickle.dumps((repr(design.plant), F.tobytes(), G.tobytes(), repr(dm), sorted(kwargs.items())))
+        if key not in done:
+            done[key] = real(design, dm, **kwargs)
+        return copy.deepcopy(done[key])
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(job, "design_compensation", once)
+        yield
 
 
 def _design(env: Env) -> int:
