@@ -15,7 +15,7 @@ import pytest
 from SALib.test_functions import Ishigami
 
 from refbike.sensitivity import SensitivityOptionError, StudyCancelled, run_sensitivity_job
-from refbike.sensitivity.runner import _batches, evaluate_in_batches, open_client
+from refbike.sensitivity.runner import _batches, evaluate_in_batches, shared_client
 from refbike.sensitivity.sobol import salib_problem, sobol_indices, sobol_samples
 
 # analytic indices of Ishigami (a = 7, b = 0.1) on [-pi, pi]^3
@@ -31,9 +31,28 @@ ISHIGAMI = {"num_vars": 3, "names": ["x1", "x2", "x3"], "bounds": [[-math.pi, ma
 
 @pytest.fixture(scope="module")
 def client():
-    with open_client(address=None, n_workers=2) as c:
+    with shared_client(address=None, n_workers=2) as c:  # the jobs' cluster (open_client's, kept)
         c.wait_for_workers(2, timeout=30)
         yield c
+
+
+def _stopped(client, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while str(client.status) == "running" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return str(client.status) != "running"
+
+
+def test_the_shared_cluster_is_kept_between_callers_and_shut_down_when_idle(client) -> None:
+    with shared_client(None, 2) as again:  # a later job of the process: the same cluster, no start
+        assert again is client
+    with shared_client(None, 1, idle_s=0.05) as one:  # another size: a cluster of its own
+        assert one is not client and one.submit(sum, [1, 2]).result() == 3
+    assert _stopped(one)  # idle: shut down
+    assert str(client.status) == "running"  # held by the fixture: kept
+    with shared_client(None, 1, idle_s=0.05) as fresh:  # the next caller starts a new one
+        assert fresh is not one and fresh.submit(sum, [3, 4]).result() == 7
+    assert _stopped(fresh)
 
 
 def _slow_rows(X: np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ from refbike.sensitivity.metrics import (
 )
 from refbike.sensitivity.oat import oat_design, oat_result, ranking
 from refbike.sensitivity.precision import precision_table, within_tolerance
-from refbike.sensitivity.runner import SCHEDULER_ENV, Cancelled, Progress, StudyCancelled, evaluate_in_batches, open_client
+from refbike.sensitivity.runner import SCHEDULER_ENV, Cancelled, Progress, StudyCancelled, evaluate_in_batches, shared_client
 from refbike.sensitivity.sobol import base_rows, salib_problem, sobol_indices_on, sobol_samples
 
 __all__ = ["DEFAULT_OPTIONS", "SensitivityOptionError", "run_sensitivity_job", "sobol_study"]
@@ -231,7 +231,7 @@ def run_sensitivity_job(
         "precision": None,
     }
     timing: dict[str, float] = {}
-    with open_client(scheduler, n_workers) as client:
+    with shared_client(scheduler, n_workers) as client:
         timing["cluster_start"] = time.perf_counter() - t_start
         info = client.scheduler_info()
         result["cluster"] = {

@@ -5,14 +5,21 @@ caller or by ``REFBIKE_DASK_SCHEDULER`` (docker-compose's ``tcp://scheduler:8786
 starts a :class:`distributed.LocalCluster` of worker *processes* (one thread each, so the numpy
 work of two batches really runs on two cores). :func:`evaluate_in_batches` then submits the same
 batches to whichever client it gets.
+
+:func:`shared_client` is what the service's jobs use: the same, except that the local cluster is
+the process's one, started by the first job that needs it and kept for the next (a cluster's
+start and its workers' first imports cost every job about 3 s and 5 s of CPU), until it has been
+idle for :data:`SHARED_IDLE_S` or the process exits.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import logging
 import math
 import os
+import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -25,6 +32,8 @@ __all__ = [
     "Progress",
     "Cancelled",
     "open_client",
+    "shared_client",
+    "close_shared_clusters",
     "evaluate_in_batches",
 ]
 
@@ -123,6 +132,102 @@ def open_client(address: str | None = None, n_workers: int = 2) -> Iterator[Any]
             client.close()
     finally:
         cluster.close()
+
+
+#: s a shared local cluster stays up with no job using it
+SHARED_IDLE_S = 300.0
+
+
+class _Shared:
+    """One local cluster of this process, its client, and how many callers hold it."""
+
+    def __init__(self, n_workers: int) -> None:
+        self.n_workers = n_workers
+        self._ctx = open_client(None, n_workers)
+        self.client = self._ctx.__enter__()
+        self.users = 0
+        self.timer: threading.Timer | None = None
+
+    def alive(self) -> bool:
+        return str(getattr(self.client, "status", "")) == "running"
+
+    def close(self) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+            self.timer = None
+        with contextlib.suppress(Exception):  # a cluster that died on its own closes with errors
+            self._ctx.__exit__(None, None, None)
+
+
+_SHARED: dict[int, _Shared] = {}
+_SHARED_LOCK = threading.Lock()
+
+
+def _close_if_idle(entry: _Shared) -> None:
+    with _SHARED_LOCK:
+        if entry.users > 0 or _SHARED.get(entry.n_workers) is not entry:
+            return
+        del _SHARED[entry.n_workers]
+    entry.close()
+
+
+@contextlib.contextmanager
+def shared_client(address: str | None = None, n_workers: int = 2, idle_s: float | None = None) -> Iterator[Any]:
+    """:func:`open_client`, with the local cluster kept between callers of this process.
+
+    Parameters
+    ----------
+    address : str, optional
+        A scheduler (or ``$REFBIKE_DASK_SCHEDULER``): connected to as by :func:`open_client`.
+    n_workers : int
+        Worker processes of the local cluster; callers asking for the same number share one.
+    idle_s : float, optional
+        s without a caller after which the local cluster is shut down (default
+        :data:`SHARED_IDLE_S`). A cluster found dead (its scheduler gone) is started again.
+
+    Yields
+    ------
+    distributed.Client
+        Shared with other threads of the process: submit, wait on and cancel only your own futures.
+    """
+    address = address or os.environ.get(SCHEDULER_ENV) or None
+    if address:
+        with open_client(address, n_workers) as client:
+            yield client
+        return
+    if n_workers < 1:
+        raise ValueError(f"n_workers: must be at least 1, got {n_workers}")
+    with _SHARED_LOCK:
+        entry = _SHARED.get(n_workers)
+        if entry is not None and not entry.alive():
+            del _SHARED[n_workers]
+            entry.close()
+            entry = None
+        if entry is None:
+            entry = _SHARED[n_workers] = _Shared(n_workers)
+        entry.users += 1
+        if entry.timer is not None:
+            entry.timer.cancel()
+            entry.timer = None
+    try:
+        yield entry.client
+    finally:
+        with _SHARED_LOCK:
+            entry.users -= 1
+            if entry.users == 0 and _SHARED.get(n_workers) is entry:
+                entry.timer = threading.Timer(SHARED_IDLE_S if idle_s is None else idle_s, _close_if_idle, (entry,))
+                entry.timer.daemon = True
+                entry.timer.start()
+
+
+@atexit.register
+def close_shared_clusters() -> None:
+    """Shut down every shared local cluster of this process (also run at exit)."""
+    with _SHARED_LOCK:
+        entries = list(_SHARED.values())
+        _SHARED.clear()
+    for entry in entries:
+        entry.close()
 
 
 _LAST_BATCH = 0.2  # size of the last batch relative to the first

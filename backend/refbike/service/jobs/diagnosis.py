@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from refbike.diagnosis.report import Cancelled, diagnose
-from refbike.sensitivity.runner import open_client
+from refbike.sensitivity.runner import shared_client
 from refbike.service.encoding import plain
 from refbike.service.job_queue import temp_prefix
 from refbike.service.jobs.context import JobCancelled, JobContext, JobFailed
@@ -27,7 +27,7 @@ def run(ctx: JobContext) -> Any:
         ctx.progress(0.02, f"diagnosing {len(experiment.trials)} trials")
         settings = ctx.settings or Settings()  # the cluster is the operator's, never the request's
         try:
-            with open_client(settings.dask_scheduler, settings.dask_workers) as client:  # the studies' cluster
+            with shared_client(settings.dask_scheduler, settings.dask_workers) as client:  # the studies' cluster
                 report = diagnose(experiment, progress=ctx.progress, cancelled=ctx.cancelled, client=client)
         except Cancelled:
             raise JobCancelled() from None
