@@ -31,9 +31,10 @@ MANIFEST = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sbw
 THESIS_BEST = {"weave_sil": 0.54, "weave_mm": 0.68, "bode_sil_db": 0.61, "bode_mm_db": 0.52}
 KEYS = ("weave_sil", "weave_mm", "bode_sil_db", "bode_mm_db")
 
-# one in-process diagnosis of a checkout, timed; prints {"seconds", "cpu", "ratios", "verdict", "label"}
+# one in-process diagnosis of a checkout, timed; prints {"seconds", "cpu", "ratios", "verdict", "label", "package"}
 _TIMED = """
 import json, sys, time
+import refbike
 from refbike.diagnosis.report import diagnose
 from refbike.trials.analysis import analyse_experiment
 from refbike.trials.manifest import load_experiment
@@ -44,7 +45,7 @@ report = diagnose(experiment, analysis)
 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
 nominal, best = report["fit"]["nominal"], report["fit"]["best"]
 print(json.dumps({"seconds": seconds, "cpu": cpu, "verdict": report["verdict"], "label": report["ranking"][0]["label"],
-                  "ratios": {k: best[k] / nominal[k] for k in nominal}}))
+                  "ratios": {k: best[k] / nominal[k] for k in nominal}, "package": refbike.__file__}))
 """
 
 
@@ -98,19 +99,34 @@ def _on_workers(workers: list[int]) -> None:
     _print_report(reports[last])
 
 
+def _package_root(tree: Path) -> Path:
+    """The folder holding a checkout's ``refbike`` package: ``backend/`` since the backend moved
+    there, the checkout itself before (e.g. c5ddc34). A wrong root would not fail: ``refbike``
+    would silently come from this venv's editable install, so the run prints where it came from."""
+    root = tree / "backend" if (tree / "backend" / "refbike").is_dir() else tree
+    if not (root / "refbike" / "__init__.py").is_file():
+        raise SystemExit(f"no refbike package in {tree} (nor in {tree / 'backend'})")
+    return root
+
+
 def _against(old: Path, rounds: int) -> None:
     """Alternate fresh processes of the old checkout and this one; ratio per round."""
     here = Path(__file__).resolve().parents[1]
+    roots = {"old": _package_root(old), "new": _package_root(here)}
     print(f"in-process diagnosis, this checkout vs {old} ({rounds} rounds, alternating)")
     ratios: list[float] = []
     cpu_ratios: list[float] = []
     for r in range(rounds):
         out = {}
-        for name, tree in (("old", old), ("new", here)):
-            env = {**os.environ, "PYTHONPATH": str(tree / "backend")}
+        for name in ("old", "new"):
+            env = {**os.environ, "PYTHONPATH": str(roots[name])}
             load = os.getloadavg()[0]
             run = subprocess.run([sys.executable, "-c", _TIMED, str(MANIFEST)], env=env, capture_output=True, text=True, check=True)
             out[name] = json.loads(run.stdout.strip().splitlines()[-1])
+            package = Path(out[name]["package"]).resolve()
+            print(f"  round {r + 1} {name}: refbike imported from {package}", flush=True)
+            if not package.is_relative_to(roots[name].resolve()):
+                raise SystemExit(f"{name}: refbike came from {package}, not from {roots[name]}")
             print(f"  round {r + 1} {name}: {out[name]['seconds']:.1f} s, CPU {out[name]['cpu']:.1f} s "
                   f"(load {load:.1f} -> {os.getloadavg()[0]:.1f}), "
                   f"{out[name]['verdict']}, {out[name]['label']}", flush=True)
