@@ -22,7 +22,7 @@ from refbike.dynamics.controllers import Controller
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
 from refbike.trials.frequency_response import sine_fit_response
-from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_weave
+from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_model_weave, fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
 from .discrete_stack import sampled_loops, stacked_bode, stacked_weaves
@@ -252,9 +252,14 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
                 z = observed_start(loop, z, [3, *range(4, nx)], np.asarray(o.lean_rate))
                 q = free_response(loop, z, o.window_rows)
                 t = np.arange(q.size) / setting.rate_hz
-                fit = fit_weave(t, q, method=method, p0=_weave_start(t, q, lam) if method == "default" else None)
-                if _usable(fit):
-                    found[i] = complex(fit.sigma - lam.real, fit.omega - lam.imag)
+                if method == "default":  # the same fit and refusals, without the intervals' statistics
+                    fast = fit_model_weave(t, q, _weave_start(t, q, lam))
+                    usable, sigma, omega = fast.usable, fast.sigma, fast.omega
+                else:
+                    fit = fit_weave(t, q, method=method)
+                    usable, sigma, omega = _usable(fit), fit.sigma, fit.omega
+                if usable:
+                    found[i] = complex(sigma - lam.real, omega - lam.imag)
             mean = np.mean(list(found.values())) if found else 0j
             bias[idx] = [found.get(i, mean) for i in idx] if hidden else mean
     return np.concatenate([bias, _bode_bias(setting, model, obs)])

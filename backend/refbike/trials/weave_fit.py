@@ -25,7 +25,7 @@ from scipy import optimize, stats
 
 from .errors import FitRefused
 
-__all__ = ["WeaveFit", "fit_weave", "weave_model", "THESIS_P0", "METHODS", "TOO_UNCERTAIN"]
+__all__ = ["WeaveFit", "fit_weave", "ModelWeaveFit", "fit_model_weave", "weave_model", "THESIS_P0", "METHODS", "TOO_UNCERTAIN"]
 
 METHODS = ("default", "thesis")
 #: start of the thesis's fits as (sigma, omega, c1, c2, c3); its scripts used values close to these
@@ -35,6 +35,9 @@ OMEGA_BOUNDS = (0.5, 40.0)     # rad/s
 MIN_R_SQUARED = 0.8
 #: the words every refusal for a too-wide interval carries (the only refusals that judge the noise)
 TOO_UNCERTAIN = "is too uncertain"
+#: :func:`fit_model_weave` stops when a step moves sigma and omega by less than this share
+MODEL_XTOL = 1e-8
+MAX_MODEL_STEPS = 100
 
 
 def weave_model(t: ArrayLike, sigma: float, omega: float, c1: float, c2: float, c3: float) -> NDArray[np.float64]:
@@ -152,6 +155,23 @@ def _lag1_autocorrelation(r: NDArray[np.float64]) -> float:
 
 def _check(p: NDArray[np.float64], ci_sigma: tuple[float, float], ci_omega: tuple[float, float], r2: float,
            duration: float, noise: float, method: str) -> list[str]:
+    reasons = _shape_reasons(p, r2, duration, noise, method)
+    if not np.all(np.isfinite(p)):
+        return reasons
+    sigma, omega = p[0], p[1]
+    if not all(map(math.isfinite, ci_sigma + ci_omega)):
+        reasons.append("the parameters are not identifiable from this window (singular covariance)")
+    else:
+        if (ci_omega[1] - ci_omega[0]) / 2 > 0.25 * abs(omega):
+            reasons.append(f"omega {TOO_UNCERTAIN} (95 % CI {ci_omega[0]:.2f} to {ci_omega[1]:.2f} rad/s)")
+        if (ci_sigma[1] - ci_sigma[0]) / 2 > max(1.5, 0.5 * abs(sigma)):
+            reasons.append(f"sigma {TOO_UNCERTAIN} (95 % CI {ci_sigma[0]:.2f} to {ci_sigma[1]:.2f} rad/s)")
+    return reasons
+
+
+def _shape_reasons(p: NDArray[np.float64], r2: float, duration: float, noise: float, method: str) -> list[str]:
+    """The refusals that do not judge the intervals: convergence, share explained, window length,
+    bounds, frequency sign and amplitude over noise (in the order :func:`fit_weave` reports them)."""
     sigma, omega, _c1, c2, c3 = p
     reasons = []
     if not np.all(np.isfinite(p)):
@@ -170,13 +190,6 @@ def _check(p: NDArray[np.float64], ci_sigma: tuple[float, float], ci_omega: tupl
     amplitude = math.hypot(c2, c3)
     if noise > 0 and amplitude < 3 * noise:
         reasons.append(f"oscillation amplitude {amplitude:.3g} is below 3x the residual noise {noise:.3g}")
-    if not all(map(math.isfinite, ci_sigma + ci_omega)):
-        reasons.append("the parameters are not identifiable from this window (singular covariance)")
-    else:
-        if (ci_omega[1] - ci_omega[0]) / 2 > 0.25 * abs(omega):
-            reasons.append(f"omega {TOO_UNCERTAIN} (95 % CI {ci_omega[0]:.2f} to {ci_omega[1]:.2f} rad/s)")
-        if (ci_sigma[1] - ci_sigma[0]) / 2 > max(1.5, 0.5 * abs(sigma)):
-            reasons.append(f"sigma {TOO_UNCERTAIN} (95 % CI {ci_sigma[0]:.2f} to {ci_sigma[1]:.2f} rad/s)")
     return reasons
 
 
@@ -263,3 +276,145 @@ def fit_weave(t: ArrayLike, q: ArrayLike, *, method: str = "default",
                     ci95_sigma=ci_sigma, ci95_omega=ci_omega, r_squared=float(r2), nrmse=float(nrmse),
                     accepted=not reasons, reasons=tuple(reasons), method=method, n_samples=n,
                     extra={"start": start.tolist(), "ci_inflation": inflation})
+
+
+@dataclass(frozen=True)
+class ModelWeaveFit:
+    """The default estimator's fit of a noise-free model response (:func:`fit_model_weave`).
+
+    Attributes
+    ----------
+    sigma, omega : float
+        Real and imaginary part of the fitted eigenvalue, rad/s.
+    c1, c2, c3 : float
+        Offset and sine/cosine weights, in the unit of the fitted signal.
+    r_squared : float
+        Share of the window's variance the model explains.
+    reasons : tuple of str
+        Why :func:`fit_weave` would refuse this fit for another reason than a wide interval
+        (empty: it would accept it, or refuse it only as too uncertain).
+    """
+
+    sigma: float
+    omega: float
+    c1: float
+    c2: float
+    c3: float
+    r_squared: float
+    reasons: tuple[str, ...] = ()
+
+    @property
+    def usable(self) -> bool:
+        """Whether the fit stands for what a recording's estimator reports (no refusal but the intervals')."""
+        return not self.reasons
+
+
+def _projection(t: NDArray[np.float64], q: NDArray[np.float64], sigma: float, omega: float) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """At (sigma, omega): the best weights (c1, c2, c3), the residual (model - q) and the
+    variable-projection Jacobian of that residual in (sigma, omega) (Kaufman's), shape (n, 2)."""
+    e = np.exp(sigma * t)
+    wt = omega * t
+    basis = np.empty((t.size, 3))
+    basis[:, 0] = 1.0
+    es = np.multiply(e, np.sin(wt), out=basis[:, 1])
+    ec = np.multiply(e, np.cos(wt), out=basis[:, 2])
+    inverse = np.linalg.inv(basis.T @ basis)  # 3 x 3: one inverse is cheaper than two solves
+    c = inverse @ (basis.T @ q)
+    resid = basis @ c - q
+    d = np.empty((t.size, 2))
+    d[:, 0] = t * (c[1] * es + c[2] * ec)
+    d[:, 1] = t * (c[1] * ec - c[2] * es)
+    return c, resid, d - basis @ (inverse @ (basis.T @ d))
+
+
+def fit_model_weave(t: ArrayLike, q: ArrayLike, p0: Sequence[float]) -> ModelWeaveFit:
+    """The default estimator's fit of a noise-free model response, without its statistics.
+
+    A prediction passes the model's own response through the recordings' estimator
+    (:func:`fit_weave`, ``method="default"``) and keeps the fit unless a refusal other than a
+    wide interval applies (on a noise-free response the interval only measures the other modes
+    in the window). This gives that fit and those refusals at a fraction of the cost: the three
+    linear weights are solved exactly for each (sigma, omega) (variable projection), so
+    Levenberg-Marquardt steps run on two parameters within the same bounds, to convergence
+    (a step below 1e-8 of the parameters, the trust-region fit's own tolerance); the least-squares minimum it lands in from ``p0`` is
+    the one the five-parameter trust-region fit lands in, to that fit's tolerance (1e-8). The
+    intervals, their Student factor and the residuals' autocorrelation are not computed; only
+    their finiteness (the identifiability refusal) is checked, which holds when the Jacobian at
+    the fit is finite. Recordings must keep going through :func:`fit_weave`.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s (uniform; shifted so the window starts at t = 0).
+    q : array_like
+        Model lean rate, rad/s.
+    p0 : sequence of 5 floats
+        Start (sigma, omega, c1, c2, c3); only sigma and omega are used (the weights follow).
+
+    Returns
+    -------
+    ModelWeaveFit
+
+    Raises
+    ------
+    ValueError
+        On malformed input, as :func:`fit_weave`.
+    """
+    t = np.asarray(t, dtype=float).ravel()
+    q = np.asarray(q, dtype=float).ravel()
+    if t.shape != q.shape:
+        raise ValueError(f"t and q differ in length ({t.size} vs {q.size})")
+    if t.size < 10:
+        raise ValueError(f"need at least 10 samples for a weave fit, got {t.size}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+        raise ValueError("t and q must be finite")
+    start = np.asarray(p0, dtype=float)
+    if start.shape != (5,):
+        raise ValueError("p0 must hold 5 values (sigma, omega, c1, c2, c3)")
+    t = t - t[0]
+    n = t.size
+    lo = np.array([SIGMA_BOUNDS[0], OMEGA_BOUNDS[0]])
+    hi = np.array([SIGMA_BOUNDS[1], OMEGA_BOUNDS[1]])
+    theta = np.clip(start[:2], lo + 1e-6, hi - 1e-6)
+    failed = ModelWeaveFit(math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, ("the fit failed",))
+    with np.errstate(all="ignore"):
+        try:
+            c, resid, jac = _projection(t, q, *theta)
+            cost = float(resid @ resid)
+            damping = 0.0  # Gauss-Newton while it lowers the cost, Levenberg-Marquardt when not
+            for _ in range(MAX_MODEL_STEPS):
+                if not math.isfinite(cost):
+                    return failed
+                (a, b), (_, d) = jac.T @ jac
+                g0, g1 = jac.T @ resid
+                a, d = a * (1 + damping), d * (1 + damping)
+                det = a * d - b * b
+                if not det > 0:
+                    damping = max(10 * damping, 1e-3)
+                    if damping > 1e12:
+                        break
+                    continue
+                trial = np.clip(theta - np.array([d * g0 - b * g1, a * g1 - b * g0]) / det, lo, hi)
+                c_t, resid_t, jac_t = _projection(t, q, *trial)
+                cost_t = float(resid_t @ resid_t)
+                if cost_t <= cost:
+                    moved = np.abs(trial - theta)
+                    theta, c, resid, jac, cost = trial, c_t, resid_t, jac_t, cost_t
+                    damping /= 10
+                    if np.all(moved <= MODEL_XTOL * (np.abs(theta) + MODEL_XTOL)):
+                        break
+                else:
+                    damping = max(10 * damping, 1e-3)
+                    if damping > 1e12:  # no step lowers the cost: a minimum to rounding
+                        break
+        except np.linalg.LinAlgError:
+            return failed
+        p = np.array([theta[0], theta[1], *c])
+        ssr = float(resid @ resid)
+        sst = float(((q - q.mean()) ** 2).sum())
+        r2 = 1.0 - ssr / sst if sst > 0 else -math.inf
+        reasons = _shape_reasons(p, r2, float(t[-1] - t[0]), math.sqrt(ssr / max(n - 5, 1)), "default")
+        if np.all(np.isfinite(p)) and not np.all(np.isfinite(_jacobian(t, p))):
+            reasons.append("the parameters are not identifiable from this window (singular covariance)")
+    return ModelWeaveFit(float(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4]), float(r2), tuple(reasons))
