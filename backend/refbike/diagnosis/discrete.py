@@ -34,7 +34,7 @@ from .effects import MOTOR_SCOPES
 from .perturbation import Perturbation, plant_state_space
 
 __all__ = ["MOTOR_SCOPES", "FORK_RATE_SOURCES", "SampledLoop", "sampled_loop", "discrete_weave", "discrete_bode", "impulse_response",
-           "free_response", "forced_response", "observed_start"]
+           "free_response", "forced_response", "observed_start", "lean_rate_rows"]
 
 
 def _expm(M: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -235,8 +235,24 @@ def impulse_response(loop: SampledLoop, n_samples: int) -> NDArray[np.float64]:
     return free_response(loop, z, n_samples)
 
 
-def free_response(loop: SampledLoop, z0: NDArray[np.float64], n_samples: int) -> NDArray[np.float64]:
-    """Measured lean rate of the unforced loop from loop state ``z0``, shape (n_samples,)."""
+def lean_rate_rows(loop: SampledLoop, n_samples: int) -> NDArray[np.float64]:
+    """The measured lean rate ``k`` samples after any start state, as rows ``C[0] M^k``,
+    shape (n_samples, n): many free responses of one loop are then one product each
+    (``free_response`` and ``observed_start`` take them as ``rows``)."""
+    rows = np.empty((n_samples, loop.M.shape[0]))
+    r = np.array(loop.C[0], dtype=float)
+    for k in range(n_samples):
+        rows[k] = r
+        r = r @ loop.M
+    return rows
+
+
+def free_response(loop: SampledLoop, z0: NDArray[np.float64], n_samples: int,
+                  rows: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """Measured lean rate of the unforced loop from loop state ``z0``, shape (n_samples,)
+    (``rows``: the loop's :func:`lean_rate_rows` of at least ``n_samples``, to reuse them)."""
+    if rows is not None:
+        return rows[:n_samples] @ np.asarray(z0, dtype=float)
     z = np.array(z0, dtype=float)
     out = np.empty(n_samples)
     for k in range(n_samples):
@@ -246,7 +262,7 @@ def free_response(loop: SampledLoop, z0: NDArray[np.float64], n_samples: int) ->
 
 
 def observed_start(loop: SampledLoop, z_logged: NDArray[np.float64], unknown: Sequence[int],
-                   lean_rate: NDArray[np.float64]) -> NDArray[np.float64]:
+                   lean_rate: NDArray[np.float64], rows: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """The loop state at a window's start, with the states the log lacks fitted to the window.
 
     With tyre slip the log holds neither the tyre states (sideways speed, yaw rate, forces) nor,
@@ -265,6 +281,8 @@ def observed_start(loop: SampledLoop, z_logged: NDArray[np.float64], unknown: Se
         Indices of the components to fit.
     lean_rate : ndarray (m,)
         Measured lean rate over the window, rad/s (fewer than ``2 len(unknown)`` samples: no fit).
+    rows : ndarray (>= m, n), optional
+        The loop's :func:`lean_rate_rows`, when several windows share the loop.
 
     Returns
     -------
@@ -278,10 +296,13 @@ def observed_start(loop: SampledLoop, z_logged: NDArray[np.float64], unknown: Se
     Z0 = np.zeros((z.size, len(idx) + 1))
     Z0[:, 0] = z
     Z0[idx, np.arange(1, len(idx) + 1)] = 1.0
-    resp = np.empty((y.size, len(idx) + 1))
-    for k in range(y.size):
-        resp[k] = loop.C[0] @ Z0
-        Z0 = loop.M @ Z0
+    if rows is not None:
+        resp = rows[:y.size] @ Z0
+    else:
+        resp = np.empty((y.size, len(idx) + 1))
+        for k in range(y.size):
+            resp[k] = loop.C[0] @ Z0
+            Z0 = loop.M @ Z0
     b, *_ = np.linalg.lstsq(resp[:, 1:], y - resp[:, 0], rcond=None)
     z[idx] += b
     return z
@@ -302,6 +323,11 @@ def forced_response(loop: SampledLoop, hand_torques: Sequence[NDArray[np.float64
     list of ndarray (2, m_i)
         Lean rate (rad/s) and fork angle (rad) at each sample of each record.
     """
-    # the loop is linear: push each record through its two transfer functions at C speed
-    tfs = [ss2tf(loop.M, loop.N[:, None], loop.C[row:row + 1], np.zeros((1, 1))) for row in range(2)]
-    return [np.stack([lfilter(num[0], den, np.asarray(u, dtype=float)) for num, den in tfs]) for u in hand_torques]
+    # the loop is linear: push each record through its two transfer functions at C speed (one
+    # ss2tf for both outputs: the same numerators, row by row, over one shared denominator)
+    num, den = ss2tf(loop.M, loop.N[:, None], loop.C, np.zeros((2, 1)))
+    out = []
+    for u in hand_torques:
+        u = np.asarray(u, dtype=float)
+        out.append(np.stack([lfilter(num[row], den, u) for row in range(2)]))
+    return out

@@ -11,6 +11,7 @@ keeps a fit cheap and still like for like.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -21,10 +22,10 @@ from numpy.typing import NDArray
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
-from refbike.trials.frequency_response import sine_fit_response
+from refbike.trials.frequency_response import _design as sine_design  # the recordings' sine-fit design matrix
 from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_model_weave, fit_weave
 
-from .discrete import discrete_bode, discrete_weave, forced_response, free_response, observed_start, sampled_loop
+from .discrete import discrete_bode, discrete_weave, forced_response, free_response, lean_rate_rows, observed_start, sampled_loop
 from .discrete_stack import sampled_loops, stacked_bode, stacked_weaves
 from .observations import Observations, wrap_deg
 from .perturbation import EffectLoop, Perturbation
@@ -240,6 +241,8 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
             picks = idx if hidden or len(idx) <= per_condition else \
                 [idx[int(round(k))] for k in np.linspace(0, len(idx) - 1, per_condition)]
             found: dict[int, complex] = {}
+            # the lean rate k samples after any start state: one product per window below
+            rows = lean_rate_rows(loop, max(max(obs.weave[i].window_rows, len(obs.weave[i].lean_rate)) for i in picks))
             for i in picks:
                 o = obs.weave[i]
                 x4 = np.asarray(o.start_state) / p.sensor_scale
@@ -249,8 +252,8 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
                     z = np.append(z, x4[1] - x4[3] / setting.rate_hz)
                 # the fork rate from the window itself (the log's is a backward difference: half
                 # a sample late and noisy), and the tyre states, which the log lacks
-                z = observed_start(loop, z, [3, *range(4, nx)], np.asarray(o.lean_rate))
-                q = free_response(loop, z, o.window_rows)
+                z = observed_start(loop, z, [3, *range(4, nx)], _array(o.lean_rate), rows)
+                q = free_response(loop, z, o.window_rows, rows)
                 t = np.arange(q.size) / setting.rate_hz
                 if method == "default":  # the same fit and refusals, without the intervals' statistics
                     fast = fit_model_weave(t, q, _weave_start(t, q, lam))
@@ -309,17 +312,64 @@ def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.
         steady, steady_deg = discrete_bode(loop, [obs.bode[i].frequency_hz for i in idx])
         usable = [(j, i) for j, i in enumerate(idx)
                   if len(obs.bode[i].hand_torque) >= obs.bode[i].window[1] and obs.bode[i].window[1] - obs.bode[i].window[0] >= 10]
-        responses = forced_response(loop, [obs.bode[i].hand_torque for _, i in usable])
+        responses = forced_response(loop, [_array(obs.bode[i].hand_torque) for _, i in usable])
         for (j, i), y in zip(usable, responses):
             o = obs.bode[i]
             a, b = o.window
-            u = np.asarray(o.hand_torque)
-            t = np.arange(a, b) / setting.rate_hz
-            lean = sine_fit_response(t, u[a:b], y[0, a:b], o.frequency_hz)
-            fork = sine_fit_response(t, u[a:b], y[1, a:b], o.frequency_hz)
-            if np.isfinite(lean.gain_db) and np.isfinite(fork.gain_db):
-                out[i] = complex(lean.gain_db - steady[0, j], fork.gain_db - steady[1, j])
-                out[nb + i] = complex(wrap_deg(lean.phase_deg - steady_deg[0, j]), wrap_deg(fork.phase_deg - steady_deg[1, j]))
+            (lean_db, lean_deg), (fork_db, fork_deg) = _window_responses(
+                _sine_rows(a, b, setting.rate_hz, o.frequency_hz), _array(o.hand_torque)[a:b], y[:, a:b])
+            if np.isfinite(lean_db) and np.isfinite(fork_db):
+                out[i] = complex(lean_db - steady[0, j], fork_db - steady[1, j])
+                out[nb + i] = complex(wrap_deg(lean_deg - steady_deg[0, j]), wrap_deg(fork_deg - steady_deg[1, j]))
+    return out
+
+
+#: memo of the arrays of observations' records (tuples of floats), by the record's identity; each
+#: entry holds the record itself, so its id is not reused while the entry lives
+_ARRAYS: dict[int, tuple[tuple[float, ...], NDArray[np.float64]]] = {}
+
+
+def _array(record: tuple[float, ...]) -> NDArray[np.float64]:
+    """A record of an observation as a float array (read-only, converted once per record)."""
+    hit = _ARRAYS.get(id(record))
+    if hit is None or hit[0] is not record:
+        if len(_ARRAYS) > 4096:
+            _ARRAYS.clear()
+        arr = np.asarray(record, dtype=float)
+        arr.flags.writeable = False
+        hit = _ARRAYS[id(record)] = (record, arr)
+    return hit[1]
+
+
+#: memo of :func:`_sine_rows` by window and frequency
+_SINE_ROWS: dict[tuple[int, int, float, float], NDArray[np.float64]] = {}
+
+
+def _sine_rows(a: int, b: int, rate_hz: float, frequency_hz: float) -> NDArray[np.float64]:
+    """The rows giving the cosine and sine weights of the recordings' sine fit
+    (:func:`refbike.trials.frequency_response.sine_amplitude`: offset, drift and the sinusoid
+    over samples ``a..b-1``) from a signal: that fit is linear in the signal, so each window's
+    pseudo-inverse is computed once. Shape (2, b - a)."""
+    key = (a, b, float(rate_hz), float(frequency_hz))
+    hit = _SINE_ROWS.get(key)
+    if hit is None:
+        if len(_SINE_ROWS) > 4096:
+            _SINE_ROWS.clear()
+        hit = _SINE_ROWS[key] = np.linalg.pinv(sine_design(np.arange(a, b) / rate_hz, frequency_hz))[2:]
+    return hit
+
+
+def _window_responses(rows: NDArray[np.float64], u: NDArray[np.float64], y: NDArray[np.float64]) -> list[tuple[float, float]]:
+    """Gain (dB) and phase (deg) over input ``u`` of each output row of ``y`` in one window, as
+    :func:`refbike.trials.frequency_response.sine_fit_response` gives them (``rows`` from
+    :func:`_sine_rows`); -inf dB where an output has no component at the frequency."""
+    weights = rows @ np.vstack([u, y]).T  # (2, 1 + outputs): cosine and sine weight per signal
+    pu = complex(weights[0, 0], -weights[1, 0])
+    out = []
+    for k in range(1, weights.shape[1]):
+        h = complex(weights[0, k], -weights[1, k]) / pu
+        gain = abs(h)
+        out.append((20 * math.log10(gain) if gain > 0 else -math.inf, math.degrees(math.atan2(h.imag, h.real))))
     return out
 
 
