@@ -141,14 +141,16 @@ def sampled_loops(nominal: ParameterSet, controller: Controller, speeds: Sequenc
 
 def stacked_weaves(loops: StackedLoops, which: Sequence[int], near: Sequence[complex]) -> NDArray[np.complex128]:
     """Per loop ``which[j]``, the s-plane eigenvalue nearest ``near[j]`` (upper half plane), 1/s."""
-    mu = np.linalg.eigvals(loops.M[np.asarray(which, dtype=int)])
-    out = np.empty(mu.shape[0], dtype=complex)
-    for i, row in enumerate(mu):
-        row = row[np.abs(row) > 1e-12]
-        s = np.log(row.astype(complex)) / loops.T
-        s = s[s.imag > 0] if np.any(s.imag > 0) else s
-        out[i] = s[np.argmin(np.abs(s - near[i]))]
-    return out
+    mu = np.linalg.eigvals(loops.M[np.asarray(which, dtype=int)]).astype(complex)
+    # per row as discrete_weave: the nonzero eigenvalues, those in the upper half plane if any,
+    # the one nearest the seed (all rows at once: candidates masked, first of equals kept)
+    valid = np.abs(mu) > 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.log(np.where(valid, mu, 1.0)) / loops.T
+    upper = valid & (s.imag > 0)
+    candidate = np.where(np.any(upper, axis=1, keepdims=True), upper, valid)
+    distance = np.where(candidate, np.abs(s - np.asarray(near, dtype=complex)[:, None]), np.inf)
+    return s[np.arange(s.shape[0]), np.argmin(distance, axis=1)]
 
 
 def stacked_bode(loops: StackedLoops, which: Sequence[int], frequencies_hz: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
