@@ -140,7 +140,31 @@ def phase_residuals(obs: Observations, pred: Prediction) -> tuple[NDArray[np.flo
     return lean, fork
 
 
+#: memo of each observation set's grouping, by identity (a fit predicts the same observations
+#: thousands of times); each entry holds the observations, so the id is not reused meanwhile
+_LAYOUTS: dict[int, tuple[Observations, dict[Any, Any]]] = {}
+
+
+def _layout(obs: Observations) -> dict[Any, Any]:
+    """The memo of ``obs``'s groupings (conditions, Bode groups, mean amplitudes)."""
+    hit = _LAYOUTS.get(id(obs))
+    if hit is None or hit[0] is not obs:
+        if len(_LAYOUTS) > 64:
+            _LAYOUTS.clear()
+        hit = _LAYOUTS[id(obs)] = (obs, {})
+    return hit[1]
+
+
 def _conditions(obs: Observations) -> tuple[dict[tuple[str, float], list[int]], dict[tuple[str, float, float], list[int]]]:
+    """Observation indices per weave condition (controller, speed) and per Bode condition (and
+    frequency, Hz to 3 decimals); memoised per observation set, not to be modified."""
+    memo = _layout(obs)
+    if "conditions" not in memo:
+        memo["conditions"] = _grouped_conditions(obs)
+    return memo["conditions"]  # type: ignore[no-any-return]
+
+
+def _grouped_conditions(obs: Observations) -> tuple[dict[tuple[str, float], list[int]], dict[tuple[str, float, float], list[int]]]:
     weave: dict[tuple[str, float], list[int]] = {}
     for i, o in enumerate(obs.weave):
         weave.setdefault((o.controller, o.speed), []).append(i)
@@ -294,12 +318,17 @@ def _usable(fit: Any) -> bool:
 
 def _bode_groups(model: Model, obs: Observations) -> dict[tuple[str, float, float], list[int]]:
     """Bode observations per loop: controller, speed, and (with Coulomb friction, whose
-    equivalent damping differs per window) the window's steer-rate amplitude."""
-    groups: dict[tuple[str, float, float], list[int]] = {}
-    for i, o in enumerate(obs.bode):
-        amp_key = round(o.fork_rate_amplitude, 6) if model.coulomb > 0 else 0.0
-        groups.setdefault((o.controller, o.speed, amp_key), []).append(i)
-    return groups
+    equivalent damping differs per window) the window's steer-rate amplitude. Memoised per
+    observation set, not to be modified."""
+    memo = _layout(obs)
+    key = ("bode_groups", model.coulomb > 0)
+    if key not in memo:
+        groups: dict[tuple[str, float, float], list[int]] = {}
+        for i, o in enumerate(obs.bode):
+            amp_key = round(o.fork_rate_amplitude, 6) if model.coulomb > 0 else 0.0
+            groups.setdefault((o.controller, o.speed, amp_key), []).append(i)
+        memo[key] = groups
+    return memo[key]  # type: ignore[no-any-return]
 
 
 def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.complex128]:
@@ -380,7 +409,11 @@ def _stacked_predictions(setting: Setting, model: Model, obs: Observations, ctl:
     Bode gains and phases written into ``out`` at the observations' indices."""
     speeds = sorted(v for c, v in weave_cond if c == ctl)
     groups = [(key, idx) for key, idx in bode_groups.items() if key[0] == ctl]
-    amps = [float(np.mean([obs.weave[i].fork_rate_amplitude for i in weave_cond[(ctl, v)]])) for v in speeds]
+    memo = _layout(obs)
+    if ("amplitudes", ctl) not in memo:
+        memo[("amplitudes", ctl)] = [float(np.mean([obs.weave[i].fork_rate_amplitude for i in weave_cond[(ctl, v)]]))
+                                     for v in speeds]
+    amps = memo[("amplitudes", ctl)]
     loops = sampled_loops(setting.nominal, setting.controllers[ctl], speeds + [key[1] for key, _ in groups],
                           model.perturbation, extra_viscous=[_equivalent_viscous(model.coulomb, a) for a in amps + [key[2] for key, _ in groups]],
                           motor_scope=model.motor_scope, rate_hz=setting.rate_hz, fork_rate=setting.fork_rate)
