@@ -135,7 +135,7 @@ def _against(old: Path, rounds: int) -> None:
         diff = max(abs(out["new"]["ratios"][k] - out["old"]["ratios"][k]) for k in KEYS)
         print(f"  round {r + 1}: new / old time {ratios[-1]:.2f} (target <= 0.5), CPU {cpu_ratios[-1]:.2f}; same verdict "
               f"{out['new']['verdict'] == out['old']['verdict']}, same best model {out['new']['label'] == out['old']['label']}, "
-              f"largest ratio difference {diff:.4f} (target <= 0.01)", flush=True)
+              f"largest ratio difference {diff:.1e} (target <= 0.01)", flush=True)
     print(f"new / old time per round: {', '.join(f'{r:.2f}' for r in ratios)}; "
           f"CPU time: {', '.join(f'{r:.2f}' for r in cpu_ratios)}")
 
