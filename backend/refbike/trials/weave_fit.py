@@ -380,14 +380,15 @@ def fit_model_weave(t: ArrayLike, q: ArrayLike, p0: Sequence[float]) -> ModelWea
     failed = ModelWeaveFit(math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, ("the fit failed",))
     with np.errstate(all="ignore"):
         try:
-            c, resid, jac = _projection(t, q, *theta)
+            sigma, omega = float(theta[0]), float(theta[1])
+            c, resid, jac = _projection(t, q, sigma, omega)
             cost = float(resid @ resid)
             damping = 0.0  # Gauss-Newton while it lowers the cost, Levenberg-Marquardt when not
-            for _ in range(MAX_MODEL_STEPS):
+            for _ in range(MAX_MODEL_STEPS):  # on plain floats: two parameters, the loop's overhead counts
                 if not math.isfinite(cost):
                     return failed
-                (a, b), (_, d) = jac.T @ jac
-                g0, g1 = jac.T @ resid
+                (a, b), (_, d) = (jac.T @ jac).tolist()
+                g0, g1 = (jac.T @ resid).tolist()
                 a, d = a * (1 + damping), d * (1 + damping)
                 det = a * d - b * b
                 if not det > 0:
@@ -395,14 +396,16 @@ def fit_model_weave(t: ArrayLike, q: ArrayLike, p0: Sequence[float]) -> ModelWea
                     if damping > 1e12:
                         break
                     continue
-                trial = np.clip(theta - np.array([d * g0 - b * g1, a * g1 - b * g0]) / det, lo, hi)
-                c_t, resid_t, jac_t = _projection(t, q, *trial)
+                sigma_t = min(max(sigma - (d * g0 - b * g1) / det, SIGMA_BOUNDS[0]), SIGMA_BOUNDS[1])
+                omega_t = min(max(omega - (a * g1 - b * g0) / det, OMEGA_BOUNDS[0]), OMEGA_BOUNDS[1])
+                c_t, resid_t, jac_t = _projection(t, q, sigma_t, omega_t)
                 cost_t = float(resid_t @ resid_t)
                 if cost_t <= cost:
-                    moved = np.abs(trial - theta)
-                    theta, c, resid, jac, cost = trial, c_t, resid_t, jac_t, cost_t
+                    small = (abs(sigma_t - sigma) <= MODEL_XTOL * (abs(sigma_t) + MODEL_XTOL)
+                             and abs(omega_t - omega) <= MODEL_XTOL * (abs(omega_t) + MODEL_XTOL))
+                    sigma, omega, c, resid, jac, cost = sigma_t, omega_t, c_t, resid_t, jac_t, cost_t
                     damping /= 10
-                    if np.all(moved <= MODEL_XTOL * (np.abs(theta) + MODEL_XTOL)):
+                    if small:
                         break
                 else:
                     damping = max(10 * damping, 1e-3)
@@ -410,7 +413,7 @@ def fit_model_weave(t: ArrayLike, q: ArrayLike, p0: Sequence[float]) -> ModelWea
                         break
         except np.linalg.LinAlgError:
             return failed
-        p = np.array([theta[0], theta[1], *c])
+        p = np.array([sigma, omega, *c])
         ssr = float(resid @ resid)
         sst = float(((q - q.mean()) ** 2).sum())
         r2 = 1.0 - ssr / sst if sst > 0 else -math.inf
