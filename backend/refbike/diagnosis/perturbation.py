@@ -103,10 +103,25 @@ class Perturbation:
         return self.speed_slope * np.asarray(v, dtype=float) + self.speed_offset
 
     def true_plant(self, nominal: ParameterSet) -> ParameterSet:
-        """The bicycle as it really is."""
+        """The bicycle as it really is (memoised: a parameter set is immutable, and building and
+        checking one costs more than a loop's prediction)."""
         if not self.plant_changes:
             return nominal
-        return nominal.with_values(self.plant_changes, name=f"{nominal.name} with parameter errors")
+        key = (id(nominal), tuple(sorted(self.plant_changes.items())))
+        hit = _TRUE_PLANTS.get(key)
+        if hit is None or hit[0] is not nominal:
+            hit = (nominal, nominal.with_values(self.plant_changes, name=f"{nominal.name} with parameter errors"))
+            _TRUE_PLANTS[key] = hit
+            if len(_TRUE_PLANTS) > 512:
+                _TRUE_PLANTS.popitem(last=False)
+        else:
+            _TRUE_PLANTS.move_to_end(key)
+        return hit[1]
+
+
+#: memo of :meth:`Perturbation.true_plant` by nominal plant (identity; each entry holds it, so
+#: its id is not reused meanwhile) and parameter changes
+_TRUE_PLANTS: OrderedDict[tuple[int, tuple[tuple[str, float], ...]], tuple[ParameterSet, ParameterSet]] = OrderedDict()
 
 
 def perturbation(effects: Sequence[Effect]) -> Perturbation:
@@ -270,7 +285,7 @@ class EffectLoop:
         """``(A_cl (n, 4, 4), B_cl (n, 4, 2))`` at true speeds (m/s), input ``[T_phi, T_hand]``."""
         p = self.perturbation
         v = np.asarray(speeds, dtype=float).reshape(-1)
-        A, B = state_space(self.true_plant, v)
+        A, B = state_space(_true_matrices(self.nominal, p)[0], v)  # the true plant's matrices, memoised
         F, G = self.controller.gains(p.measured_speed(v))
         row = p.motor_gain * F * p.sensor_scale
         row[:, 3] -= p.viscous
