@@ -12,6 +12,7 @@ keeps a fit cheap and still like for like.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -140,19 +141,30 @@ def phase_residuals(obs: Observations, pred: Prediction) -> tuple[NDArray[np.flo
     return lean, fork
 
 
-#: memo of each observation set's grouping, by identity (a fit predicts the same observations
-#: thousands of times); each entry holds the observations, so the id is not reused meanwhile
-_LAYOUTS: dict[int, tuple[Observations, dict[Any, Any]]] = {}
+#: memo of each observation set's groupings and record arrays, by identity (a fit predicts the
+#: same observations thousands of times). An entry lives as long as its observations (a weak
+#: reference drops it), so the memo neither keeps records alive nor meets a reused id.
+_LAYOUTS: dict[int, tuple[weakref.ref[Observations], dict[Any, Any]]] = {}
 
 
 def _layout(obs: Observations) -> dict[Any, Any]:
-    """The memo of ``obs``'s groupings (conditions, Bode groups, mean amplitudes)."""
-    hit = _LAYOUTS.get(id(obs))
-    if hit is None or hit[0] is not obs:
-        if len(_LAYOUTS) > 64:
-            _LAYOUTS.clear()
-        hit = _LAYOUTS[id(obs)] = (obs, {})
+    """The memo of ``obs``'s groupings (conditions, Bode groups, mean amplitudes) and arrays."""
+    key = id(obs)
+    hit = _LAYOUTS.get(key)
+    if hit is None or hit[0]() is not obs:
+        hit = _LAYOUTS[key] = (weakref.ref(obs, lambda _, key=key: _LAYOUTS.pop(key, None)), {})
     return hit[1]
+
+
+def _array(obs: Observations, record: tuple[float, ...]) -> NDArray[np.float64]:
+    """A record of one of ``obs``'s observations as a float array (read-only, converted once)."""
+    memo = _layout(obs)
+    key = ("array", id(record))  # the record lives as long as obs, and so does this entry
+    arr = memo.get(key)
+    if arr is None:
+        arr = memo[key] = np.asarray(record, dtype=float)
+        arr.flags.writeable = False
+    return arr  # type: ignore[no-any-return]
 
 
 def _conditions(obs: Observations) -> tuple[dict[tuple[str, float], list[int]], dict[tuple[str, float, float], list[int]]]:
@@ -276,7 +288,7 @@ def estimator_bias(setting: Setting, model: Model, obs: Observations, method: st
                     z = np.append(z, x4[1] - x4[3] / setting.rate_hz)
                 # the fork rate from the window itself (the log's is a backward difference: half
                 # a sample late and noisy), and the tyre states, which the log lacks
-                z = observed_start(loop, z, [3, *range(4, nx)], _array(o.lean_rate), rows)
+                z = observed_start(loop, z, [3, *range(4, nx)], _array(obs, o.lean_rate), rows)
                 q = free_response(loop, z, o.window_rows, rows)
                 t = np.arange(q.size) / setting.rate_hz
                 if method == "default":  # the same fit and refusals, without the intervals' statistics
@@ -341,33 +353,16 @@ def _bode_bias(setting: Setting, model: Model, obs: Observations) -> NDArray[np.
         steady, steady_deg = discrete_bode(loop, [obs.bode[i].frequency_hz for i in idx])
         usable = [(j, i) for j, i in enumerate(idx)
                   if len(obs.bode[i].hand_torque) >= obs.bode[i].window[1] and obs.bode[i].window[1] - obs.bode[i].window[0] >= 10]
-        responses = forced_response(loop, [_array(obs.bode[i].hand_torque) for _, i in usable])
+        responses = forced_response(loop, [_array(obs, obs.bode[i].hand_torque) for _, i in usable])
         for (j, i), y in zip(usable, responses):
             o = obs.bode[i]
             a, b = o.window
             (lean_db, lean_deg), (fork_db, fork_deg) = _window_responses(
-                _sine_rows(a, b, setting.rate_hz, o.frequency_hz), _array(o.hand_torque)[a:b], y[:, a:b])
+                _sine_rows(a, b, setting.rate_hz, o.frequency_hz), _array(obs, o.hand_torque)[a:b], y[:, a:b])
             if np.isfinite(lean_db) and np.isfinite(fork_db):
                 out[i] = complex(lean_db - steady[0, j], fork_db - steady[1, j])
                 out[nb + i] = complex(wrap_deg(lean_deg - steady_deg[0, j]), wrap_deg(fork_deg - steady_deg[1, j]))
     return out
-
-
-#: memo of the arrays of observations' records (tuples of floats), by the record's identity; each
-#: entry holds the record itself, so its id is not reused while the entry lives
-_ARRAYS: dict[int, tuple[tuple[float, ...], NDArray[np.float64]]] = {}
-
-
-def _array(record: tuple[float, ...]) -> NDArray[np.float64]:
-    """A record of an observation as a float array (read-only, converted once per record)."""
-    hit = _ARRAYS.get(id(record))
-    if hit is None or hit[0] is not record:
-        if len(_ARRAYS) > 4096:
-            _ARRAYS.clear()
-        arr = np.asarray(record, dtype=float)
-        arr.flags.writeable = False
-        hit = _ARRAYS[id(record)] = (record, arr)
-    return hit[1]
 
 
 #: memo of :func:`_sine_rows` by window and frequency
@@ -382,7 +377,7 @@ def _sine_rows(a: int, b: int, rate_hz: float, frequency_hz: float) -> NDArray[n
     key = (a, b, float(rate_hz), float(frequency_hz))
     hit = _SINE_ROWS.get(key)
     if hit is None:
-        if len(_SINE_ROWS) > 4096:
+        if len(_SINE_ROWS) > 1024:  # an experiment has a few hundred Bode windows at most
             _SINE_ROWS.clear()
         hit = _SINE_ROWS[key] = np.linalg.pinv(sine_design(np.arange(a, b) / rate_hz, frequency_hz))[2:]
     return hit
