@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
-from refbike.trials.frequency_response import _design as sine_design  # the recordings' sine-fit design matrix
+from refbike.trials.frequency_response import sine_design  # the recordings' sine-fit design matrix
 from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_model_weave, fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, lean_rate_rows, observed_start, sampled_loop

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 
-__all__ = ["ResponsePoint", "identify_frequency", "sine_fit_response", "fft_response", "sine_amplitude"]
+__all__ = ["ResponsePoint", "identify_frequency", "sine_fit_response", "fft_response", "sine_amplitude", "sine_design"]
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,16 @@ class ResponsePoint:
         return dict(self.__dict__)
 
 
-def _design(t: NDArray[np.float64], f: float) -> NDArray[np.float64]:
+def sine_design(t: NDArray[np.float64], f: float) -> NDArray[np.float64]:
+    """Design matrix of the sine fit (:func:`sine_amplitude`): columns 1, t - mean(t), cos(w t), sin(w t).
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times, s.
+    f : float
+        Frequency, Hz.
+    """
     w = 2 * math.pi * f
     tc = t - t.mean()
     return np.column_stack([np.ones_like(t), tc, np.cos(w * t), np.sin(w * t)])
@@ -79,7 +88,7 @@ def sine_amplitude(t: ArrayLike, y: ArrayLike, frequency_hz: float) -> tuple[com
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
-    X = _design(t, frequency_hz)
+    X = sine_design(t, frequency_hz)
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
     resid = y - X @ coef
     dof = max(t.size - 4, 1)
@@ -109,7 +118,7 @@ def identify_frequency(t: ArrayLike, u: ArrayLike, nominal_hz: float | None = No
     f0 = float(freqs[mask][int(np.argmax(spec[mask]))])
 
     def cost(f: NDArray[np.float64]) -> NDArray[np.float64]:
-        X = _design(t, float(f[0]))
+        X = sine_design(t, float(f[0]))
         coef, *_ = np.linalg.lstsq(X, u, rcond=None)
         return u - X @ coef
 
