@@ -185,3 +185,19 @@ def test_sampled_loop_is_the_simulator(thesis_plant, source: str, tyres) -> None
     assert gains["lean_rate"] == pytest.approx(own[0, 0], abs=0.01)
     assert gains["fork_angle"] == pytest.approx(own[1, 0], abs=0.01)
     assert abs(own[1, 0] - theirs[1, 0]) > 0.05
+
+
+@pytest.mark.parametrize("source", ["exact", "backward_difference"])
+def test_one_step_per_sample_is_the_substep_integration(thesis_plant, matching, source: str) -> None:
+    # without Coulomb friction the simulator steps once a sample (the substeps composed); with it,
+    # every substep. A friction of 1e-12 N m takes the substep path and changes nothing else: both
+    # give the same log, with a delay that is not a whole number of samples or substeps
+    from refbike.diagnosis.effects import MotorTorqueGain, TireLateralSlip
+
+    base = [ControlDelay(0.0235), MotorTorqueGain(0.85), TireLateralSlip(0.25, 12.0)]
+    linear = impulse_trial(thesis_plant, matching, 4.0, perturbation=perturbation(base), fork_rate_source=source)
+    stepped = impulse_trial(thesis_plant, matching, 4.0, perturbation=perturbation([*base, SteerCoulombFriction(1e-12)]),
+                            fork_rate_source=source)
+    for column in ("lean_rate", "fork_angle", "command_fork", "lean_angle", "sil_command"):
+        np.testing.assert_allclose(linear[column], stepped[column], rtol=0, atol=2e-5, err_msg=column)
+    assert np.max(np.abs(linear["lean_rate"])) > 0.1  # the pushes moved the bike

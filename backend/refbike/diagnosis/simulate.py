@@ -140,27 +140,48 @@ def simulate(nominal: ParameterSet, controller: Controller, speed: float, durati
         meas_noise[:, 3] = rng.standard_normal(n) * noise.fork_angle * rate_hz / 10
     hand_meas = hand_true + rng.standard_normal(n) * noise.hand_torque
 
-    x = np.zeros(A.shape[0])
-    states = np.zeros((n, A.shape[0]))
     measured = np.zeros((n, 4))
     command = np.zeros(n)
-    issued = np.zeros(n * substeps)  # command in force at each substep before the delay
-    applied = np.zeros(n * substeps)
-    for k in range(n):
-        states[k] = x
+    x = np.zeros(A.shape[0])
+
+    def measure(k: int) -> None:
         xm = scale * x[:4] + meas_noise[k]
         if fork_rate_source == "backward_difference":
             xm[3] = (xm[1] - measured[k - 1, 1]) * rate_hz if k else 0.0
         measured[k] = xm
         command[k] = F @ xm + G[1] * hand_meas[k]  # the push is unmeasured: lean_torque reads 0
-        issued[k * substeps:(k + 1) * substeps] = command[k]
-        for j in range(k * substeps, (k + 1) * substeps):
-            src = j - delay_steps
-            u_delta = p.motor_gain * issued[src] if src >= 0 else 0.0
-            if p.coulomb:
+
+    if p.coulomb:
+        # the friction depends on the fork rate within the sample: step every substep
+        issued = np.zeros(n * substeps)  # command in force at each substep before the delay
+        for k in range(n):
+            measure(k)
+            issued[k * substeps:(k + 1) * substeps] = command[k]
+            for j in range(k * substeps, (k + 1) * substeps):
+                src = j - delay_steps
+                u_delta = p.motor_gain * issued[src] if src >= 0 else 0.0
                 u_delta -= p.coulomb * np.tanh(x[3] / coulomb_eps)
-            applied[j] = u_delta
-            x = Phi @ x + Gam @ np.array([T_phi[j], u_delta])
+                x = Phi @ x + Gam @ np.array([T_phi[j], u_delta])
+    else:
+        # linear: one step per sample. Substep i's input reaches the sample's end through
+        # Phi^(substeps-1-i); the fork torque of substep i is the command issued delay_steps
+        # substeps earlier, that of sample k + (i - delay_steps) // substeps
+        powers = [np.eye(A.shape[0])]
+        for _ in range(substeps):
+            powers.append(Phi @ powers[-1])
+        W = np.stack([powers[substeps - 1 - i] @ Gam for i in range(substeps)])  # (substeps, nx, 2)
+        pushed = T_phi.reshape(n, substeps) @ W[:, :, 0]  # (n, nx): the push's part of each step
+        lags: dict[int, NDArray[np.float64]] = {}
+        for i in range(substeps):
+            lag = (i - delay_steps) // substeps
+            lags[lag] = lags.get(lag, 0.0) + p.motor_gain * W[i, :, 1]
+        step = powers[substeps]
+        for k in range(n):
+            measure(k)
+            x = step @ x + pushed[k]
+            for lag, w in lags.items():
+                if k + lag >= 0:
+                    x = x + w * command[k + lag]
 
     fork_meas = measured[:, 1]
     fork_rate_log = np.concatenate([[0.0], np.diff(fork_meas) * rate_hz])
