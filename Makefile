@@ -21,9 +21,11 @@ serve: $(STAMP)
 # (tests/conftest.py says how): the slow numerical cases (blind diagnoses) start first and the
 # short tests fill in around them. test-fast / test-slow: either half alone.
 # One test: $(BIN)/python -m pytest -k NAME
-# One BLAS thread per test process: each xdist worker is one process already, and BLAS threads of
-# two workers on two cores only contend (a blind diagnosis took about 10 % less CPU with one).
-PYTEST_WORKERS ?= 2
+# Three workers on two cores: much of the suite waits rather than computes (the simulated bike's
+# trials run in real time, pages wait on the browser, the fault tests on their timeouts), and the
+# third worker computes meanwhile. One BLAS thread per test process: BLAS threads of several
+# workers on two cores only contend (a blind diagnosis took about 10 % less CPU with one).
+PYTEST_WORKERS ?= 3
 PYTEST := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test: $(STAMP) services
