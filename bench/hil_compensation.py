@@ -6,8 +6,10 @@ PERTURB, TELEMETRY recorded as Teensy logs) the plain model-matching table is pu
 thesis protocol recorded (impulse trials with matching off and on, sine trials at 4 m/s); the
 recordings are diagnosed (``refbike.diagnosis``) knowing nothing of the effects, the
 compensated table is designed from the diagnosis and pushed, and the impulse trials with
-matching on are recorded again. The measured weave eigenvalue (the recordings' own weave fits)
-is compared per speed with reference + SIL.
+matching on are recorded again. The measured weave eigenvalue (the mean of the recordings' own
+accepted one-second weave fits) is compared per speed with reference + SIL; the plain table's can
+be recorded again after the diagnosis with more pushes per speed, like the compensated one, so
+that both means rest on enough fits to tell a real miss from the fits' scatter.
 
 Used by ``bench/bench_compensation.py`` and by a slow test.
 """
@@ -15,6 +17,7 @@ Used by ``bench/bench_compensation.py`` and by a slow test.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -49,8 +52,16 @@ IMPULSE_SPEEDS = (2.0, 3.0, 4.0, 5.0)
 SINE_FREQUENCIES = (1.0, 1.5, 2.0, 2.5, 3.0)
 #: a lateral push: 40 N m lean torque for 0.15 s (a lean-rate kick of about 0.45 rad/s on the thesis bike)
 PUSH = (40.0, 0.15)
-PUSH_TIMES = (1.0, 5.0, 9.0)
-IMPULSE_LENGTH = 13.0
+#: pushes per impulse trial of the diagnosed recordings (alternating in sign), the first FIRST_PUSH s
+#: into the trial, one every PUSH_SPACING s; a trial ends a spacing after its last push
+PUSHES = 3
+FIRST_PUSH = 1.0
+PUSH_SPACING = 4.0
+#: spacing of the pushes of the measured recordings, s. 4 s is the segmentation's refractory time
+#: (``_REFRACTORY_S``, from a window's start, which comes 0.2 s after its push): at 4 s the next push
+#: fell inside it about every other time, and at 5 m/s the last push still rang when the next came
+#: (its window scored unsettled), so a trial of six pushes gave 1-5 windows; 6 s apart gave 5-6
+MEASURE_SPACING = 6.0
 SENSOR_NOISE = 0.002
 
 
@@ -110,13 +121,19 @@ class Rig:
         if recorder.gaps:
             raise TelemetryGap(f"{rel}: {recorder.gaps} telemetry frames lost; lower LOOP_HZ")
 
-    def impulse(self, speed: float, table_on: bool, subfolder: str = "impulse") -> None:
+    def impulse(self, speed: float, table_on: bool, subfolder: str = "impulse", pushes: int = PUSHES,
+                spacing: float = PUSH_SPACING) -> None:
+        """One impulse trial at ``speed`` (m/s) with ``pushes`` lateral pushes (:data:`PUSH`) ``spacing`` s apart."""
+        if pushes < 1:
+            raise ValueError(f"pushes: need at least one push per trial, got {pushes}")
         controller = "mm" if table_on else "sil"
         rel = f"{subfolder}/{trial_file_name('impulse', controller, speed)}"
         settle = 3.0  # the previous trial's motion dies out inside the recording's first seconds
-        events = [(settle + t, Perturb(PerturbationKind.IMPULSE, (1.0 if k % 2 == 0 else -1.0) * PUSH[0], 0.0, PUSH[1]))
-                  for k, t in enumerate(PUSH_TIMES)]
-        self._record(rel, speed, ControllerMode.TABLE if table_on else ControllerMode.SIL, events, settle + IMPULSE_LENGTH)
+        events = [(settle + FIRST_PUSH + k * spacing,
+                   Perturb(PerturbationKind.IMPULSE, (1.0 if k % 2 == 0 else -1.0) * PUSH[0], 0.0, PUSH[1]))
+                  for k in range(pushes)]
+        length = settle + FIRST_PUSH + pushes * spacing
+        self._record(rel, speed, ControllerMode.TABLE if table_on else ControllerMode.SIL, events, length)
         self.trials.append({"file": rel, "kind": "impulse", "controller": controller, "speed_mps": float(speed)})
 
     def sine(self, speed: float, frequency: float, table_on: bool) -> None:
@@ -146,22 +163,31 @@ class Rig:
         return path
 
 
-def measured_weave(manifest: Path) -> dict[float, complex]:
-    """Mean accepted weave fit per speed of the manifest's impulse trials, 1/s."""
+def measured_fits(manifest: Path) -> tuple[dict[float, list[complex]], dict[float, int]]:
+    """The accepted weave fits per speed of the manifest's impulse trials (1/s), and how many
+    windows were fitted at each speed (accepted or not)."""
     analysis = analyse_experiment(load_experiment(manifest))
     out: dict[float, list[complex]] = {}
+    windows: dict[float, int] = {}
     for trial in analysis.trials:
         if trial.kind != "impulse":
             continue
+        v = float(trial.speed_mps)
+        windows[v] = windows.get(v, 0) + len(trial.weave)
         for w in trial.weave:
             if w.get("accepted", True) and w.get("sigma") is not None and np.isfinite(w["sigma"]):
-                out.setdefault(float(trial.speed_mps), []).append(complex(w["sigma"], w["omega"]))
-    return {v: complex(np.mean(z)) for v, z in out.items()}
+                out.setdefault(v, []).append(complex(w["sigma"], w["omega"]))
+    return out, windows
 
 
-def debiased_weave(manifest: Path, design: ModelMatching, controller: Any, model: Any,
-                   compensation: Any = None) -> dict[float, complex]:
-    """Mean measured weave per speed with the weave estimator's own bias removed, 1/s.
+def measured_weave(manifest: Path) -> dict[float, complex]:
+    """Mean accepted weave fit per speed of the manifest's impulse trials, 1/s."""
+    return {v: complex(np.mean(z)) for v, z in measured_fits(manifest)[0].items()}
+
+
+def debiased_fits(manifest: Path, design: ModelMatching, controller: Any, model: Any,
+                  compensation: Any = None) -> dict[float, list[complex]]:
+    """The accepted weave fits per speed with the weave estimator's own bias removed, 1/s.
 
     A 1 s fit of a lean-rate record is not the eigenvalue: other modes ring in the window and
     the window is short. As in the diagnosis (like for like), the loop (``controller`` on the bike
@@ -192,28 +218,59 @@ def debiased_weave(manifest: Path, design: ModelMatching, controller: Any, model
     for k, o in enumerate(obs.weave):
         b = biases[id(models[float(o.speed)])][k]
         out.setdefault(float(o.speed), []).append(complex(o.sigma - b.real, o.omega - b.imag))
-    return {v: complex(np.mean(z)) for v, z in out.items()}
+    return out
+
+
+def scatter(fits: Sequence[complex], reference: complex) -> tuple[int, float, float]:
+    """Number of fits, their standard deviation and the standard error of their mean, both
+    relative to ``|reference|`` (the sample standard deviation of the complex fits: the root mean
+    square distance from their mean with n - 1; NaN with fewer than two fits)."""
+    z = np.asarray(fits, dtype=complex)
+    n = int(z.size)
+    if n < 2:
+        return n, float("nan"), float("nan")
+    sd = float(np.sqrt(np.sum(np.abs(z - z.mean()) ** 2) / (n - 1)) / abs(reference))
+    return n, sd, sd / math.sqrt(n)
 
 
 @dataclass
 class CaseResult:
+    """One case's measured weave per speed (1/s): the accepted fits, raw and debiased, with the
+    plain and the compensated table; ``windows`` the fitted windows per speed (accepted or not)
+    and ``pushes`` the pushes per speed of the measured recordings."""
+
     effects: str
     diagnosed: str
     speeds: list[float]
     reference: dict[float, complex]
-    plain: dict[float, complex]
-    compensated: dict[float, complex]
-    plain_debiased: dict[float, complex]
-    compensated_debiased: dict[float, complex]
+    fits: dict[str, dict[float, list[complex]]]
+    windows: dict[str, dict[float, int]]
+    pushes: int
     compensation: dict[str, Any]
     safety_passed: bool
     pushed: bool
     seconds: float
     notes: list[str] = field(default_factory=list)
 
+    def mean(self, which: str) -> dict[float, complex]:
+        """Mean fit per speed of ``which`` ("plain", "compensated", "plain_debiased", "compensated_debiased"), 1/s."""
+        return {v: complex(np.mean(z)) for v, z in self.fits[which].items() if len(z)}
+
+    @property
+    def plain(self) -> dict[float, complex]:
+        return self.mean("plain")
+
+    @property
+    def compensated(self) -> dict[float, complex]:
+        return self.mean("compensated")
+
     def error(self, which: str) -> dict[float, float]:
-        got = getattr(self, which)
+        got = self.mean(which)
         return {v: abs(got[v] - self.reference[v]) / abs(self.reference[v]) if v in got else float("nan") for v in self.speeds}
+
+    def scatter(self, which: str) -> dict[float, tuple[int, float, float]]:
+        """Per speed: accepted fits, their standard deviation and the standard error of their mean (relative to the reference)."""
+        return {v: scatter(self.fits[which].get(v, []), self.reference[v]) for v in self.speeds}
 
     def passes(self, which: str = "_debiased") -> bool:
         """Within 5 % of reference + SIL at every speed, or the error down by 80 % (the looser);
@@ -223,9 +280,19 @@ class CaseResult:
 
 
 def run_case(effects: str, folder: Path, *, impulse_speeds: Sequence[float] = IMPULSE_SPEEDS,
-             sine_frequencies: Sequence[float] = SINE_FREQUENCIES, seed: int = 0, loop_hz: float = LOOP_HZ) -> CaseResult:
+             sine_frequencies: Sequence[float] = SINE_FREQUENCIES, seed: int = 0, loop_hz: float = LOOP_HZ,
+             pushes: int | None = None, measure_pushes: int | None = None) -> CaseResult:
     """One case of the module docstring; ``effects`` in the simulated bike's ``--effects`` form;
-    ``loop_hz`` the bike's loop rate on the wall clock (lower it on a busy machine)."""
+    ``loop_hz`` the bike's loop rate on the wall clock (lower it on a busy machine).
+
+    ``pushes``: pushes per impulse trial of the recordings diagnosed, :data:`MEASURE_SPACING`
+    apart; None: :data:`PUSHES`, :data:`PUSH_SPACING` apart (the protocol the diagnosis was
+    developed on). ``measure_pushes``: pushes per speed of the recordings measured before and
+    after, :data:`MEASURE_SPACING` apart; None measures the plain table on the diagnosed
+    recordings' matching-on trials and the compensated one with as many pushes as those (the
+    cheapest: the slow test); a number records the plain table again after the diagnosis, like
+    the compensated one, with that many pushes per speed.
+    """
     from refbike.diagnosis.safety_models import check_compensated
 
     t0 = time.monotonic()
@@ -237,23 +304,31 @@ def run_case(effects: str, folder: Path, *, impulse_speeds: Sequence[float] = IM
     with running_simbike(*args) as url, SerialTransport(url, baudrate=None, reply_timeout=2.0) as transport:
         rig = Rig(transport, folder)
         pushed = push_table(transport, plain_table(design), who="bench").ok
+        diagnosed_pushes = (PUSHES, PUSH_SPACING) if pushes is None else (pushes, MEASURE_SPACING)
         for table_on in (False, True):
             for v in impulse_speeds:
-                rig.impulse(v, table_on)
+                rig.impulse(v, table_on, pushes=diagnosed_pushes[0], spacing=diagnosed_pushes[1])
             for f in sine_frequencies:
                 rig.sine(4.0, f, table_on)
+        diagnosed = len(rig.trials)
         first = rig.manifest("recorded-plain", rig.trials)
         report = diagnose(load_experiment(first), progress=None)
         dm = diagnosed_model(report)
         result = design_compensation(design, dm)
         safety = check_compensated(design, dm, result)
+        if measure_pushes is None:
+            plain_trials = [t for t in rig.trials if t["kind"] == "impulse" and t["controller"] == "mm"]
+        else:
+            for v in impulse_speeds:  # the plain table is still on the bike
+                rig.impulse(v, True, subfolder="impulse-plain", pushes=measure_pushes, spacing=MEASURE_SPACING)
+            plain_trials = rig.trials[diagnosed:]
         table = DeviceTable.from_contract(result.to_dict())
         pushed = pushed and push_table(transport, table, who="bench").ok
         before = len(rig.trials)
+        measured = diagnosed_pushes if measure_pushes is None else (measure_pushes, MEASURE_SPACING)
         for v in impulse_speeds:
-            rig.impulse(v, True, subfolder="impulse-compensated")
+            rig.impulse(v, True, subfolder="impulse-compensated", pushes=measured[0], spacing=measured[1])
         second = rig.manifest("recorded-compensated", rig.trials[before:])
-    plain_trials = [t for t in rig.trials[:before] if t["kind"] == "impulse" and t["controller"] == "mm"]
     plain_manifest = rig.manifest("plain-mm", plain_trials)
     speeds = [float(v) for v in impulse_speeds]
     label = " + ".join(f"{e.name}({', '.join(f'{k}={v:.3g}' for k, v in e.parameters.items())})" for e in dm.effects) or "nothing"
@@ -262,7 +337,10 @@ def run_case(effects: str, folder: Path, *, impulse_speeds: Sequence[float] = IM
 
     model = dm.model()
     compensated = CompensatedController(TableController(result.table), result.compensation, coulomb_slope=False)
-    return CaseResult(effects or "none", label, speeds, reference_weave(design, speeds), measured_weave(plain_manifest),
-                      measured_weave(second), debiased_weave(plain_manifest, design, design, model),
-                      debiased_weave(second, design, compensated, model, result.compensation), result.compensation.to_dict(), safety.passed,
-                      pushed, time.monotonic() - t0, result.uncompensable)
+    (raw_plain, n_plain), (raw_comp, n_comp) = measured_fits(plain_manifest), measured_fits(second)
+    fits = {"plain": raw_plain, "compensated": raw_comp,
+            "plain_debiased": debiased_fits(plain_manifest, design, design, model),
+            "compensated_debiased": debiased_fits(second, design, compensated, model, result.compensation)}
+    return CaseResult(effects or "none", label, speeds, reference_weave(design, speeds), fits,
+                      {"plain": n_plain, "compensated": n_comp}, measured[0],
+                      result.compensation.to_dict(), safety.passed, pushed, time.monotonic() - t0, result.uncompensable)
