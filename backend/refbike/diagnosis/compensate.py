@@ -22,9 +22,11 @@ with a compensation block (contract section 5) in four steps:
    friction is (none at all included: a wrong diagnosis), and the gate's linearisation at rest
    passes. The design keeps ``s <= SLOPE_SHARE m(v)``, re-designs the rows short of that margin
    (near the speed where the reference stops decaying), and tries slopes from the largest down:
-   the first whose predicted weave, at every ridden speed and every amplitude of
-   :data:`FRICTION_AMPLITUDES`, is no worse than without the tanh term (and better on average)
-   is kept; if none is, no Coulomb friction is compensated and the notes say so. Where a
+   of those whose predicted weave, at every ridden speed and every amplitude of
+   :data:`FRICTION_AMPLITUDES`, is no worse than without the tanh term (and better on average),
+   the one with the lowest mean error is kept (a larger slope cancels more of the friction but
+   may need more rows re-designed for its margin, which costs them weave); if none helps, no
+   Coulomb friction is compensated and the notes say so. Where a
    re-designed row (designed without the friction, below) is farther from the reference with
    the friction left over than the matching row, the matching row is kept: the hold and the
    backward difference make the frictionless sampled loop less damped than the reference, and
@@ -365,11 +367,17 @@ def _choose_coulomb(nominal: Any, comp: Compensation, model: Model, grid: NDArra
     keeps ``s <= SLOPE_SHARE m(v)``. One width serves the whole table, and ``m`` is smallest where
     the reference barely decays, so a row short of ``s / SLOPE_SHARE`` is re-designed
     (:func:`_design_row` with that anti-damping in its safety residuals) and must reach it.
-    Slopes are tried from ``SLOPE_SHARE`` times the largest ridden margin down; the first that
-    helps is kept: at every ridden speed and every amplitude of :data:`FRICTION_AMPLITUDES`, the
-    weave error of the diagnosed model (friction by its describing function at that amplitude)
-    is no worse than the same rows without the tanh, and lower on average. If none helps, no
-    Coulomb friction is compensated.
+    Slopes are tried from ``SLOPE_SHARE`` times the largest ridden margin down. One helps when
+    at every ridden speed and every amplitude of :data:`FRICTION_AMPLITUDES` the weave error of
+    the diagnosed model (friction by its describing function at that amplitude) is no worse
+    than the same rows without the tanh, and lower on average; of those that help, the one with
+    the lowest mean error is kept (the search stops at the first slope after a helping one that
+    does no better than the best so far: a smaller slope cancels less, so past the best the
+    error only grows). The largest slope is not always the best: the rows it re-designed for
+    its margin lose weave accuracy (a first version kept the first slope that helped; for 0.33 N m
+    on the thesis design that was the largest, whose predicted weave error at 2-5 m/s, at the
+    steer rates of the bench's pushes, was 0.3-2.2 points above the next one's). If none helps,
+    no Coulomb friction is compensated.
     """
     p = model.perturbation
     margins = np.array([fork_rate_margin(nominal, F0[i], G0[i], comp, model, float(v), rate_hz) if gated[i] else np.inf
@@ -382,6 +390,7 @@ def _choose_coulomb(nominal: Any, comp: Compensation, model: Model, grid: NDArra
     score0 = sum(float(np.mean(e)) for e in without.values())
     top = margins[np.isfinite(margins) & ridden & (margins > 0)]
     slopes = SLOPE_SHARE * float(np.max(top)) * 0.8 ** np.arange(12) if top.size else np.zeros(0)
+    best: tuple[float, _CoulombChoice] | None = None
     for s in slopes:
         width = comp.coulomb_tau / s
         if not (MIN_COULOMB_WIDTH <= width <= 10.0):
@@ -403,12 +412,16 @@ def _choose_coulomb(nominal: Any, comp: Compensation, model: Model, grid: NDArra
                 ok = False
                 break
             score += float(np.mean(e))
-        if ok and score < score0 - ERROR_TOLERANCE:
+        if ok and score < score0 - ERROR_TOLERANCE and (best is None or score < best[0]):
             note = (f"tanh width {width:.3g} rad/s: its slope at rest ({s:.3g} N m s/rad) is at most {SLOPE_SHARE:.0%} of every "
                     f"row's fork-rate anti-damping margin, so no true friction (not even none) makes a limit cycle")
             if redone:
                 note += f"; rows at {', '.join(f'{v:g}' for v in redone)} m/s re-designed to keep that margin"
-            return _CoulombChoice(trial, F, G, float(s), margins, [note])
+            best = (score, _CoulombChoice(trial, F, G, float(s), margins, [note]))
+        elif best is not None:
+            break
+    if best is not None:
+        return best[1]
     return _CoulombChoice(none, F0, G0, 0.0, margins,
                           [f"Coulomb friction {p.coulomb:.3g} N m: not compensated (at every tanh slope the loop stands, the "
                            f"predicted weave was worse than without it at some ridden speed, or no better)"])
