@@ -46,9 +46,17 @@ from .predict import Model, Prediction, Setting, estimator_bias
 from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma
 from .search import SIGNIFICANT_BIC, Cancelled, FitRunner, Pending, Progress, SerialRunner, search, speed_evidence
 from .uncertainty import (
+    JOINT_BIC_WINDOW,
+    N_JOINT,
     ParameterSpread,
     UncertaintyNull,
     component_checks,
+    describe_value,
+    effect_components,
+    joint_criterion,
+    joint_fit,
+    joint_margin,
+    noise_scale,
     null_fit,
     null_sentence,
     null_start,
@@ -206,10 +214,85 @@ def _within_uncertainty(winner: FitResult, null: UncertaintyNull, checks: Sequen
     return not any("beyond_spread" in c and not c["within_parameter_uncertainty"] for c in checks)
 
 
+def _joint_candidates(winner: FitResult, fits: Sequence[FitResult],
+                      spread: ParameterSpread) -> list[tuple[Any, ...]]:
+    """The effect sets worth refitting with the uncertain parameters beside them, each with its
+    start values (a search fit's).
+
+    The winner's effect set (:func:`~refbike.diagnosis.uncertainty.effect_components`), then the
+    best single effects of the search's fits (by BIC, within
+    :data:`~refbike.diagnosis.uncertainty.JOINT_BIC_WINDOW` of the best of them), up to
+    :data:`~refbike.diagnosis.uncertainty.N_JOINT` in all: with the parameters held at their
+    stated values, the search may need several effects (or another effect) for what one effect
+    does on a bicycle whose parameters are off within their uncertainty.
+    """
+    out: list[tuple[Any, ...]] = []
+    seen: set[tuple[str, ...]] = set()
+
+    def add(f: FitResult) -> None:
+        effects = effect_components(f.hypothesis, spread)
+        key = tuple(sorted(c.label for c in effects))
+        if effects and key not in seen and f.feasible:
+            seen.add(key)
+            pairs = list(zip(f.hypothesis.components, f.hypothesis.split(f.x)))
+            x = np.concatenate([np.asarray(v, dtype=float) for c, v in pairs if c in effects])
+            own = {c.keys[0]: float(v[0]) for c, v in pairs if c not in effects}
+            out.append((effects, x, own, f.extra.get("bias")))
+
+    add(winner)
+    singles = sorted((f for f in fits if f.feasible and len(effect_components(f.hypothesis, spread)) == 1),
+                     key=lambda f: f.bic)
+    for f in singles:
+        if len(out) >= N_JOINT or f.bic > singles[0].bic + JOINT_BIC_WINDOW:
+            break
+        add(f)
+    return out
+
+
+def _margin(f: FitResult) -> float:
+    """A joint fit's margin over the null (:func:`~refbike.diagnosis.uncertainty.joint_margin`)."""
+    return float(f.extra["margin"])
+
+
+def _joint_winner(winner: FitResult, null: UncertaintyNull, joint: Sequence[FitResult]) -> FitResult | None:
+    """The joint fit (effects with the uncertain parameters beside them) that explains the
+    recordings beyond the plant's stated uncertainty, or None.
+
+    The best joint fit counts when its margin over the null (tempered by the noise scale) is at
+    least :data:`SIGNIFICANT_BIC` and, should the search's winner be parameter errors only, its
+    criterion also beats that winner's BIC."""
+    if not joint:
+        return None
+    best = max(joint, key=_margin)
+    if _margin(best) < SIGNIFICANT_BIC:
+        return None
+    if not any(c.effect != "parameter_error" for c in winner.hypothesis.components) and joint_criterion(best) >= winner.bic:
+        return None
+    return best
+
+
+def _joint_runner_up(best: FitResult, joint: Sequence[FitResult]) -> FitResult | None:
+    """The best other joint fit without ``best``'s main effect."""
+    main = best.hypothesis.components[0].label
+    others = sorted((f for f in joint if f is not best and main not in {c.label for c in f.hypothesis.components}),
+                    key=_margin, reverse=True)
+    return others[0] if others else None
+
+
 def _verdict(winner: FitResult, runner_up: FitResult | None, nominal: FitResult, mismatch: list[dict[str, Any]],
-             null: UncertaintyNull | None = None, checks: Sequence[dict[str, Any]] = ()) -> str:
+             null: UncertaintyNull | None = None, checks: Sequence[dict[str, Any]] = (),
+             joint: Sequence[FitResult] | None = None) -> str:
     if winner.bic - nominal.bic > -SIGNIFICANT_BIC and not any(abs(m["z"]) >= 4 for m in mismatch):
         return "no_significant_mismatch"
+    if null is not None and joint is not None:
+        # the effects were refitted with the uncertain parameters beside them: they decide
+        best = _joint_winner(winner, null, joint)
+        if best is None:
+            if joint and any(c.effect != "parameter_error" for c in winner.hypothesis.components):
+                return "within_parameter_uncertainty"
+        else:
+            other = _joint_runner_up(best, joint)
+            return "ambiguous" if other is not None and _margin(best) - _margin(other) < AMBIGUOUS_BIC else "explained"
     if null is not None and _within_uncertainty(winner, null, checks):
         return "within_parameter_uncertainty"
     if runner_up is not None and runner_up.bic - winner.bic < AMBIGUOUS_BIC:
@@ -235,6 +318,30 @@ def _entry(setting: Setting, f: FitResult, nominal: FitResult) -> dict[str, Any]
     return {"effects": _effects(setting, f), "error_before": float(np.mean(list(nominal.errors.values()))),
             "error_after": float(np.mean(list(f.errors.values()))), "delta_bic": float(f.bic - nominal.bic),
             "errors": f.errors, "explanation": explanation(setting, f, nominal), "label": f.hypothesis.label}
+
+
+def _joint_entry(setting: Setting, f: FitResult, nominal: FitResult) -> dict[str, Any]:
+    """A ranking entry of a joint fit: its effects (sized net of the parameter spread) as the
+    contract's list, the uncertain parameters fitted beside them apart (``parameters_within_uncertainty``:
+    value and signed sigmas), ``delta_bic`` its criterion against the nominal model's BIC."""
+    n = f.extra["n_effects"]
+    comps = f.hypothesis.components
+    effects = Hypothesis(comps[:n])
+    k = effects.n_parameters
+    bare = FitResult(effects, f.x[:k], f.ci95[:k], f.chi2, joint_criterion(f), f.errors, f.prediction, f.feasible, f.n_obs)
+    values = {c.keys[0]: float(v) for c, v in zip(comps[n:], f.x[k:])}
+    sigmas = {name: float(sigmas_from_stated(setting.nominal, name, v) or 0.0) for name, v in values.items()}
+    moved = sorted(sigmas, key=lambda name: -abs(sigmas[name]))[:3]
+    parts = [c.make(v).sentence(setting.nominal) for c, v in zip(effects.components, effects.split(bare.x))]
+    before, after = nominal.errors, f.errors
+    change = ", ".join(f"{key.replace('_', ' ')} {before[key]:.2f} -> {after[key]:.2f}" for key in sorted(after) if key in before)
+    spread = "; ".join(describe_value(setting.nominal, name, values[name]) for name in moved)
+    text = (f"The recordings fit best with {' and '.join(parts)} on a bicycle whose parameters are fitted within their "
+            f"stated uncertainty beside it (furthest moved: {spread}) ({change}).")
+    return {"effects": _effects(setting, bare), "error_before": float(np.mean(list(nominal.errors.values()))),
+            "error_after": float(np.mean(list(f.errors.values()))), "delta_bic": float(joint_criterion(f) - nominal.bic),
+            "errors": f.errors, "explanation": text, "label": f"{effects.label} (parameters within their uncertainty)",
+            "parameters_within_uncertainty": {name: {"value": values[name], "sigmas": sigmas[name]} for name in values}}
 
 
 def _uncertainty_block(setting: Setting, spread: ParameterSpread, null: UncertaintyNull, checks: list[dict[str, Any]],
@@ -362,26 +469,58 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
     checked = held_out(runner, setting, obs, winner, nominal, use_speed)
     if null_task:
         null = null_task[0][1].result()
+    joint: list[FitResult] | None = None
+    if spread is not None and null is not None:
+        # the candidate effects refitted with the uncertain parameters beside them, so their
+        # sizes are net of the parameter spread and they are tested against the null directly
+        todo = _joint_candidates(winner, found.ranked, spread)
+        joint = runner.map(joint_fit, [(spread, use_speed, *candidate[:2], null, *candidate[2:]) for candidate in todo],
+                           [f"refitting {Hypothesis(candidate[0]).label} with the plant's parameters within their "
+                            f"uncertainty" for candidate in todo], (0.97, 0.99))
+        joint = [f for f in joint if f.feasible]
+        s2 = noise_scale([null.fit, *joint], spread)
+        for f in joint:
+            f.extra["margin"] = joint_margin(null, f, s2)
     runner_up = _alternative(winner, found.leaders[1:])
-    verdict = _verdict(winner, runner_up, nominal, mismatch, null, checks or ())
+    verdict = _verdict(winner, runner_up, nominal, mismatch, null, checks or (), joint)
+    best_joint = _joint_winner(winner, null, joint) if null is not None and joint else None
+    if verdict not in ("explained", "ambiguous"):
+        best_joint = None
+    ranking = [_entry(setting, f, nominal) for f in found.ranked[:N_RANKED]]
+    best = winner
+    if best_joint is not None and joint is not None:
+        ranking = [_joint_entry(setting, f, nominal) for f in sorted(joint, key=_margin, reverse=True)
+                   if _margin(f) >= _margin(best_joint) - SIGNIFICANT_BIC] + ranking
+        best = best_joint
+    # the pair the separating measurement is for, and the runner-up's label
+    first, second = winner, runner_up
+    second_label = runner_up.hypothesis.label if runner_up is not None else ""
+    if best_joint is not None and joint is not None and verdict == "ambiguous":
+        first, second = best_joint, _joint_runner_up(best_joint, joint)
+        if second is not None:
+            second_label = Hypothesis(second.hypothesis.components[:second.extra["n_effects"]]).label
     report: dict[str, Any] = {
         "verdict": verdict,
         "mismatch": mismatch,
-        "ranking": [_entry(setting, f, nominal) for f in found.ranked[:N_RANKED]],
-        "fit": {"nominal": nominal.errors, "best": winner.errors},
+        "ranking": ranking[:N_RANKED],
+        "fit": {"nominal": nominal.errors, "best": best.errors},
         "held_out": checked,
-        "comparison": comparison(obs, nominal.prediction, winner.prediction),
+        "comparison": comparison(obs, nominal.prediction, best.prediction),
         "observations": {"weave": len(obs.weave), "bode": len(obs.bode), "rejected_windows": obs.rejected,
                          "scatter": obs.scatter, "speed_evidence": use_speed},
     }
     if spread is not None and null is not None:
         report["parameter_uncertainty"] = _uncertainty_block(setting, spread, null, checks or [], winner, nominal, verdict)
+        report["parameter_uncertainty"]["joint"] = [
+            {"label": Hypothesis(f.hypothesis.components[:f.extra["n_effects"]]).label,
+             "delta_bic_vs_null": float(joint_criterion(f) - null.criterion), "margin": _margin(f)}
+            for f in sorted(joint or [], key=_margin, reverse=True)]
         if verdict == "within_parameter_uncertainty":
             report["ranking"][0]["explanation"] += " " + report["parameter_uncertainty"]["sentence"]
     if verdict == "ambiguous":
-        assert runner_up is not None
-        report["separating_measurement"] = _separating_measurement(setting, winner, runner_up, obs)
-        report["ranking"][0]["explanation"] += (f" {runner_up.hypothesis.label} explains the data about as well; "
+        assert second is not None
+        report["separating_measurement"] = _separating_measurement(setting, first, second, obs)
+        report["ranking"][0]["explanation"] += (f" {second_label} explains the data about as well; "
                                                 f"{report['separating_measurement']} would tell them apart.")
     runner.step(1.0, "done")
     return report

@@ -45,14 +45,15 @@ from numpy.typing import NDArray
 
 from refbike.dynamics.parameters import UNITS, ParameterSet
 
-from .effects import ParameterErrorEffect
+from .effects import EFFECT_TYPES, ParameterErrorEffect
 from .fitting import Component, FitResult, Hypothesis, fit_hypothesis, prior_rows, prior_terms, residuals, robust_chi2
 from .observations import Observations
 from .predict import Prediction, Setting, estimator_bias, predict
 from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma, symmetric_sigma, uncertain_parameters
 
 __all__ = ["ParameterSpread", "UncertaintyNull", "parameter_spread", "uncertainty_null", "null_start", "null_fit", "component_checks",
-           "spread_shares", "null_sentence", "describe_value", "WITHIN_CRITERION", "NULL_MAX_NFEV"]
+           "spread_shares", "null_sentence", "describe_value", "WITHIN_CRITERION", "NULL_MAX_NFEV", "effect_components",
+           "joint_fit", "joint_criterion", "joint_margin", "noise_scale", "N_JOINT", "JOINT_BIC_WINDOW", "NOISE_FLOOR"]
 
 #: a component whose signature leaves less than this (chi-square units) beyond the parameter
 #: spread could be the plant's parameters within their stated uncertainty (the search's
@@ -62,6 +63,14 @@ WITHIN_CRITERION = 10.0
 NULL_MAX_NFEV = 20
 #: central-difference half step, stated sigmas
 HALF_STEP = 0.5
+#: candidate effect sets refitted with the uncertain parameters beside them (:func:`joint_fit`)
+N_JOINT = 3
+#: ... among the search's fits within this much BIC of its best fit with an effect
+JOINT_BIC_WINDOW = 30.0
+#: like-for-like refits of a joint fit (each with the estimator bias of the last)
+JOINT_BIAS_ROUNDS = 2
+#: the floor of :func:`noise_scale` (chi-square per degree of freedom)
+NOISE_FLOOR = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +100,12 @@ class ParameterSpread:
         the parameter spread (Woodbury: ``r'r - g' (I + J'J)^-1 g``, ``g = J'r``)."""
         g = self.J.T @ r
         return float(r @ r - g @ np.linalg.solve(np.eye(len(self.names)) + self.J.T @ self.J, g))
+
+    def effective_parameters(self) -> float:
+        """``sum l / (1 + l)`` over the eigenvalues ``l`` of ``J'J``: how many of the parameters
+        the data pin down beyond their prior (what a fit of them all uses of the degrees of freedom)."""
+        lam = np.clip(np.linalg.eigvalsh(self.J.T @ self.J), 0.0, None)
+        return float(np.sum(lam / (1.0 + lam)))
 
     def occam(self) -> float:
         """``ln det(I + J'J)``: the null's cost for fitting the parameters under their prior."""
@@ -275,6 +290,136 @@ def null_fit(setting: Setting, obs: Observations, nominal: FitResult, spread: Pa
     total = float(parts.sum()) or 1.0
     contribution = {name: float(parts[j] / total) for j, name in enumerate(spread.names)}
     return UncertaintyNull(fit, float(criterion), values, sigmas, contribution)
+
+
+def effect_components(hypothesis: Hypothesis, spread: ParameterSpread) -> tuple[Component, ...]:
+    """The components of ``hypothesis`` that are not errors of an uncertain parameter (those the
+    joint fit frees anyway, under their priors): the effects a finding proposes."""
+    return tuple(c for c in hypothesis.components if not (c.effect == "parameter_error" and c.keys[0] in spread.names))
+
+
+def joint_criterion(fit: FitResult) -> float:
+    """``chi2 + prior + k ln n`` of a :func:`joint_fit`, ``k`` its effects' free parameters only: the
+    uncertain parameters are nuisances with a known spread, as in the null, and pay their prior."""
+    return float(fit.extra["criterion"])
+
+
+def joint_fit(setting: Setting, obs: Observations, spread: ParameterSpread, use_speed: bool,
+              effects: tuple[Component, ...], x_effects: NDArray[np.float64], null: UncertaintyNull,
+              own_values: dict[str, float] | None = None, bias: NDArray[np.complex128] | None = None) -> FitResult:
+    """Effects ``effects`` with every uncertain parameter fitted beside them under its prior (MAP).
+
+    The hypothesis "these effects, on a bicycle whose parameters are off within their stated
+    uncertainty": the null (:func:`uncertainty_null`) with the effects added. Its effects' sizes
+    are net of the parameter spread (a search fit holds the parameters at their stated values,
+    so whatever the parameters do leaks into the effect's size or into another effect), and its
+    criterion (:func:`joint_criterion`) is the null's plus ``k ln n`` for the effects' parameters,
+    so the two compare directly.
+
+    The uncertain parameters start from the best (criterion) of the null's values, the linear
+    MAP step from the effects' own residuals (the null's parameters may have absorbed part of
+    what the effect does), the null itself (the effects at their neutral values, where they
+    have one) and the search fit's own values (``own_values``, the others at their
+    stated values); fitted with the search fit's estimator bias (not the null's: the bias
+    depends on the effects), then refitted once with the joint model's own.
+
+    Parameters
+    ----------
+    setting, obs, spread, use_speed
+        As for :func:`uncertainty_null`.
+    effects : tuple of Component
+        The candidate's effects (:func:`effect_components`), non-empty.
+    x_effects : ndarray
+        Their start values (a search fit's), contract units.
+    null : UncertaintyNull
+        The fitted null (its values and estimator bias start the fit).
+    own_values : dict of str to float, optional
+        The search fit's values of the uncertain parameters it fitted (SI units).
+    bias : ndarray, optional
+        The estimator bias to start with (the search fit's, under its own model); default: under
+        the effects at ``x_effects`` on the nominal bicycle.
+
+    Returns
+    -------
+    FitResult
+        Hypothesis ``effects + one parameter error per spread.names``; ``extra["criterion"]``,
+        ``extra["n_effects"]`` (how many leading components are the effects) and ``extra["bias"]``.
+    """
+    plant = setting.nominal
+    nuisances = tuple(Component.parameter_error(plant, n) for n in spread.names)
+    hyp = Hypothesis(tuple(effects) + nuisances)
+    bare = Hypothesis(tuple(effects))
+    x_eff = np.asarray(x_effects, dtype=float)
+    # like for like from the start: the estimator's bias depends strongly on the effects (a
+    # motor gain or a gyro scale moves the weave estimator's bias as much as the effect itself)
+    bias = estimator_bias(setting, bare.model(x_eff), obs) if bias is None else bias
+    lo = np.array([c.lower[0] for c in nuisances])
+    hi = np.array([c.upper[0] for c in nuisances])
+    r_eff = residuals(obs, predict(setting, bare.model(x_eff), obs, bias), use_speed)
+    d = spread.linear_map(r_eff)
+    linear = np.clip(np.array([plant[n] + d[j] * spread.sigma[j] for j, n in enumerate(spread.names)]), lo, hi)
+    from_null = np.array([null.values[n] for n in spread.names])
+    terms = prior_terms(plant, hyp)
+
+    def cost(x: NDArray[np.float64]) -> float:
+        r = residuals(obs, predict(setting, hyp.model(x), obs, bias), use_speed)
+        return robust_chi2(r) + robust_chi2(prior_rows(plant, terms, x))
+
+    starts = [np.concatenate([x_eff, linear]), np.concatenate([x_eff, from_null])]
+    neutral = [EFFECT_TYPES[c.effect].NEUTRAL.get(key) for c in effects for key in c.keys]
+    if all(v is not None for v in neutral):  # the null itself, so the joint fit is never worse than it
+        starts.append(np.concatenate([np.array(neutral, dtype=float), from_null]))
+    if own_values:  # the search's own point: the joint fit is then never worse than the search fit
+        index = {n: j for j, n in enumerate(spread.names)}
+        at_fit = np.array([plant[n] for n in spread.names])
+        for name, value in own_values.items():
+            at_fit[index[name]] = float(np.clip(value, lo[index[name]], hi[index[name]]))
+        starts.append(np.concatenate([x_eff, at_fit]))
+    x0 = min(starts, key=cost)
+    fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=x0, max_nfev=NULL_MAX_NFEV)
+    fit.extra["bias"] = bias
+    for _ in range(JOINT_BIAS_ROUNDS):
+        own = estimator_bias(setting, hyp.model(fit.x), obs)
+        refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x, max_nfev=NULL_MAX_NFEV)
+        refit.extra["bias"] = own
+        if refit.chi2 + refit.prior > fit.chi2 + fit.prior and fit.feasible:
+            break
+        settled = fit.chi2 + fit.prior - (refit.chi2 + refit.prior) < 1.0
+        fit = refit
+        if settled:
+            break
+    k = bare.n_parameters
+    fit.extra["criterion"] = float(fit.chi2 + fit.prior + k * math.log(max(fit.n_obs, 1)))
+    fit.extra["n_effects"] = len(effects)
+    fit.extra["k_effects"] = k
+    return fit
+
+
+def noise_scale(fits: Sequence[FitResult], spread: ParameterSpread) -> float:
+    """The standardised residuals' variance as the best of ``fits`` leaves them: its chi-square
+    per degree of freedom (``n`` less the spread's effective parameters and its effects' ones),
+    clipped to [:data:`NOISE_FLOOR`, 1].
+
+    The residuals are standardised by the trial-to-trial scatter of the recordings; where the
+    best model leaves them smaller than that (per degree of freedom below 1, as on simulated
+    bicycles, whose windows' means scatter less than single windows), chi-square differences
+    under-count the evidence by that factor. Above 1 the excess is a model's misfit, not noise,
+    and nothing is rescaled (the thesis recordings: per degree of freedom in the tens).
+    """
+    best = min(fits, key=lambda f: f.chi2)
+    dof = best.n_obs - spread.effective_parameters() - best.extra.get("k_effects", 0)
+    if dof <= 1:
+        return 1.0
+    return float(np.clip(best.chi2 / dof, NOISE_FLOOR, 1.0))
+
+
+def joint_margin(null: UncertaintyNull, fit: FitResult, s2: float) -> float:
+    """How much better the joint fit ``fit`` explains the recordings than the null, chi-square
+    units tempered by the noise scale ``s2`` (:func:`noise_scale`): ``(chi2_null - chi2) / s2 +
+    prior_null - prior - k ln n``, ``k`` its effects' free parameters. Positive: the effects
+    explain more than the parameters within their stated uncertainty can."""
+    k = fit.extra.get("k_effects", 0)
+    return float((null.fit.chi2 - fit.chi2) / s2 + null.fit.prior - fit.prior - k * math.log(max(fit.n_obs, 1)))
 
 
 def spread_shares(spread: ParameterSpread) -> dict[str, float]:
