@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -105,6 +106,61 @@ def test_verdict_rules(thesis_plant) -> None:
     assert _verdict(perr, None, nominal, mismatch, null_far, checks) == "within_parameter_uncertainty"
     checks[0].update(sigmas=2.6, within_parameter_uncertainty=False)
     assert _verdict(perr, None, nominal, mismatch, null_far, checks) == "explained"
+
+
+def test_joint_fits_decide_the_verdict_by_their_margin_over_the_null(thesis_plant) -> None:
+    # the effects refitted with the uncertain parameters beside them: named when one beats the
+    # null by strong evidence, within the uncertainty when none does, ambiguous when two are close
+    from refbike.diagnosis.effects import LeanRateGyroScale, SteerViscousFriction
+    from refbike.diagnosis.report import _verdict
+    from refbike.diagnosis.uncertainty import UncertaintyNull
+
+    nominal = _fit(Hypothesis(()), 1000.0, [])
+    friction = _fit(Hypothesis((Component.of(SteerViscousFriction),)), 500.0, [0.3])
+    gyro = _fit(Hypothesis((Component.of(LeanRateGyroScale),)), 520.0, [0.9])
+    null = UncertaintyNull(nominal, 505.0, {}, {}, {})
+    mismatch = [{"z": 8.0}]
+    distinct = [{"label": "steer_viscous_friction", "beyond_spread": 40.0, "within_parameter_uncertainty": False}]
+    assert _verdict(friction, None, nominal, mismatch, null, distinct) == "explained"  # the search's judgement
+    friction.extra["margin"], gyro.extra["margin"] = 4.0, -3.0
+    assert _verdict(friction, None, nominal, mismatch, null, distinct, [friction, gyro]) == "within_parameter_uncertainty"
+    friction.extra["margin"] = 25.0
+    assert _verdict(friction, None, nominal, mismatch, null, distinct, [friction, gyro]) == "explained"
+    gyro.extra["margin"] = 22.0
+    assert _verdict(friction, None, nominal, mismatch, null, distinct, [friction, gyro]) == "ambiguous"
+    # no joint fit made (the parameters do not matter to the winner): the search's judgement
+    assert _verdict(friction, None, nominal, mismatch, null, distinct, []) == "explained"
+
+
+def test_noise_scale_margin_and_parameters_matter() -> None:
+    from refbike.diagnosis.uncertainty import (
+        NOISE_FLOOR,
+        ParameterSpread,
+        UncertaintyNull,
+        joint_margin,
+        noise_scale,
+        parameters_matter,
+    )
+
+    rng = np.random.default_rng(0)
+    n, m = 60, 3
+    spread = ParameterSpread(("a", "b", "c"), np.ones(m), 10.0 * rng.standard_normal((n, m)))
+    assert 2.9 < spread.effective_parameters() <= 3.0  # each parameter pinned down by the data
+    null_fit = _fit(Hypothesis(()), 0.0, [])
+    null_fit = dataclasses.replace(null_fit, chi2=30.0, prior=2.0, n_obs=n)
+    joint = dataclasses.replace(_fit(Hypothesis(()), 0.0, []), chi2=11.4, prior=1.0, n_obs=n, extra={"k_effects": 1})
+    s2 = noise_scale([null_fit, joint], spread)
+    assert s2 == pytest.approx(11.4 / (n - spread.effective_parameters() - 1))
+    null = UncertaintyNull(null_fit, 32.0, {}, {}, {})
+    assert joint_margin(null, joint, s2) == pytest.approx((30.0 - 11.4) / s2 + 1.0 - np.log(n))
+    assert joint_margin(null, joint, 1.0) < joint_margin(null, joint, s2)  # tempering sharpens, never blunts
+    floor = dataclasses.replace(joint, chi2=0.0)
+    assert noise_scale([floor], spread) == NOISE_FLOOR
+    # residuals the parameters explain (within their spread) versus noise alone
+    r_noise = 0.4 * rng.standard_normal(n)
+    r_param = r_noise + spread.J @ np.array([0.05, -0.03, 0.02])
+    assert not parameters_matter(spread, r_noise, 1)
+    assert parameters_matter(spread, r_param, 1)
 
 
 def test_explanation_flags_an_implausible_parameter(thesis_plant) -> None:

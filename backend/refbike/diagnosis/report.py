@@ -38,7 +38,7 @@ from refbike.trials.manifest import Experiment
 
 from .cluster import DaskRunner
 from .discrete import discrete_bode, discrete_weave, sampled_loop
-from .fitting import FitResult, Hypothesis, fit_hypothesis, single_components
+from .fitting import FitResult, Hypothesis, fit_hypothesis, residuals, single_components
 from .held_out import held_out
 from .localise import localise
 from .observations import Observations, collect_observations
@@ -61,6 +61,7 @@ from .uncertainty import (
     null_sentence,
     null_start,
     parameter_spread,
+    parameters_matter,
     spread_shares,
 )
 
@@ -279,6 +280,34 @@ def _joint_runner_up(best: FitResult, joint: Sequence[FitResult]) -> FitResult |
     return others[0] if others else None
 
 
+def _margins(runner: FitRunner, nominal: FitResult, spread: ParameterSpread, use_speed: bool, null: UncertaintyNull,
+             joint: Sequence[FitResult]) -> UncertaintyNull:
+    """Each joint fit's margin over the null (``extra["margin"]``); the null returned.
+
+    When the best joint fit beats the null by strong evidence, the null is refitted once from
+    that fit's parameter values (its effects left out): the joint fit's extra freedom can find
+    parameter values the null's own fit missed, and that gain is not the effects' doing. The
+    better null is kept.
+    """
+    def mark(null: UncertaintyNull) -> None:
+        s2 = noise_scale([null.fit, *joint], spread)
+        for f in joint:
+            f.extra["margin"] = joint_margin(null, f, s2)
+
+    mark(null)
+    if not joint:
+        return null
+    best = max(joint, key=_margin)
+    if _margin(best) >= SIGNIFICANT_BIC:
+        x0 = best.x[Hypothesis(best.hypothesis.components[:best.extra["n_effects"]]).n_parameters:]
+        alt, = runner.map(null_fit, [(nominal, spread, use_speed, np.asarray(x0, dtype=float), best.extra.get("bias"))],
+                          ["refitting the plant's parameters within their uncertainty from the best joint fit"], (0.99, 0.99))
+        if alt.criterion < null.criterion:
+            null = alt
+            mark(null)
+    return null
+
+
 def _verdict(winner: FitResult, runner_up: FitResult | None, nominal: FitResult, mismatch: list[dict[str, Any]],
              null: UncertaintyNull | None = None, checks: Sequence[dict[str, Any]] = (),
              joint: Sequence[FitResult] | None = None) -> str:
@@ -473,14 +502,13 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
     if spread is not None and null is not None:
         # the candidate effects refitted with the uncertain parameters beside them, so their
         # sizes are net of the parameter spread and they are tested against the null directly
-        todo = _joint_candidates(winner, found.ranked, spread)
+        matter = parameters_matter(spread, residuals(obs, winner.prediction, use_speed), winner.hypothesis.n_parameters)
+        todo = _joint_candidates(winner, found.ranked, spread) if matter else []
         joint = runner.map(joint_fit, [(spread, use_speed, *candidate[:2], null, *candidate[2:]) for candidate in todo],
                            [f"refitting {Hypothesis(candidate[0]).label} with the plant's parameters within their "
                             f"uncertainty" for candidate in todo], (0.97, 0.99))
         joint = [f for f in joint if f.feasible]
-        s2 = noise_scale([null.fit, *joint], spread)
-        for f in joint:
-            f.extra["margin"] = joint_margin(null, f, s2)
+        null = _margins(runner, nominal, spread, use_speed, null, joint)
     runner_up = _alternative(winner, found.leaders[1:])
     verdict = _verdict(winner, runner_up, nominal, mismatch, null, checks or (), joint)
     best_joint = _joint_winner(winner, null, joint) if null is not None and joint else None

@@ -53,7 +53,7 @@ from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma, symmetr
 
 __all__ = ["ParameterSpread", "UncertaintyNull", "parameter_spread", "uncertainty_null", "null_start", "null_fit", "component_checks",
            "spread_shares", "null_sentence", "describe_value", "WITHIN_CRITERION", "NULL_MAX_NFEV", "effect_components",
-           "joint_fit", "joint_criterion", "joint_margin", "noise_scale", "N_JOINT", "JOINT_BIC_WINDOW", "NOISE_FLOOR"]
+           "joint_fit", "joint_criterion", "joint_margin", "noise_scale", "parameters_matter", "N_JOINT", "JOINT_BIC_WINDOW", "NOISE_FLOOR"]
 
 #: a component whose signature leaves less than this (chi-square units) beyond the parameter
 #: spread could be the plant's parameters within their stated uncertainty (the search's
@@ -69,6 +69,11 @@ N_JOINT = 3
 JOINT_BIC_WINDOW = 30.0
 #: like-for-like refits of a joint fit (each with the estimator bias of the last)
 JOINT_BIAS_ROUNDS = 2
+#: function evaluations of each of a joint fit's least-squares runs
+JOINT_MAX_NFEV = 20
+#: the spread's linear gain on a fit's residuals (tempered chi-square) beyond its effective number
+#: of parameters from which the parameters are taken to be off (:func:`parameters_matter`)
+PARAMETERS_MATTER = 10.0
 #: the floor of :func:`noise_scale` (chi-square per degree of freedom)
 NOISE_FLOOR = 0.1
 
@@ -269,13 +274,15 @@ def null_start(setting: Setting, obs: Observations, nominal: FitResult, spread: 
 
 
 def null_fit(setting: Setting, obs: Observations, nominal: FitResult, spread: ParameterSpread, use_speed: bool,
-             x0: NDArray[np.float64]) -> UncertaintyNull:
-    """:func:`uncertainty_null` from the start ``x0`` (:func:`null_start`)."""
+             x0: NDArray[np.float64], bias: NDArray[np.complex128] | None = None) -> UncertaintyNull:
+    """:func:`uncertainty_null` from the start ``x0`` (:func:`null_start`); its first fit with
+    the estimator bias ``bias`` (default: the nominal model's; a start from another fit's
+    values fits best with that fit's)."""
     plant = setting.nominal
     comps = tuple(Component.parameter_error(plant, n) for n in spread.names)
     hyp = Hypothesis(comps)
     r0 = residuals(obs, nominal.prediction, use_speed)
-    bias = nominal.extra.get("bias")
+    bias = nominal.extra.get("bias") if bias is None else bias
     fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=x0, max_nfev=NULL_MAX_NFEV)
     own = estimator_bias(setting, hyp.model(fit.x), obs)
     refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x, max_nfev=NULL_MAX_NFEV)
@@ -376,11 +383,11 @@ def joint_fit(setting: Setting, obs: Observations, spread: ParameterSpread, use_
             at_fit[index[name]] = float(np.clip(value, lo[index[name]], hi[index[name]]))
         starts.append(np.concatenate([x_eff, at_fit]))
     x0 = min(starts, key=cost)
-    fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=x0, max_nfev=NULL_MAX_NFEV)
+    fit = fit_hypothesis(setting, obs, hyp, bias=bias, use_speed=use_speed, start=x0, max_nfev=JOINT_MAX_NFEV)
     fit.extra["bias"] = bias
     for _ in range(JOINT_BIAS_ROUNDS):
         own = estimator_bias(setting, hyp.model(fit.x), obs)
-        refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x, max_nfev=NULL_MAX_NFEV)
+        refit = fit_hypothesis(setting, obs, hyp, bias=own, use_speed=use_speed, start=fit.x, max_nfev=JOINT_MAX_NFEV)
         refit.extra["bias"] = own
         if refit.chi2 + refit.prior > fit.chi2 + fit.prior and fit.feasible:
             break
@@ -393,6 +400,21 @@ def joint_fit(setting: Setting, obs: Observations, spread: ParameterSpread, use_
     fit.extra["n_effects"] = len(effects)
     fit.extra["k_effects"] = k
     return fit
+
+
+def parameters_matter(spread: ParameterSpread, r: NDArray[np.float64], k: int) -> bool:
+    """Whether the plant's parameters, moved within their stated uncertainty, would explain
+    significantly more of what a fit with ``k`` free parameters leaves (its standardised
+    residuals ``r``), linearised: the spread's gain ``r'r - r' (I + J J')^-1 r``, tempered by
+    the noise scale left beyond the spread, exceeds the spread's effective number of parameters
+    (what it gains on noise alone, on average) by :data:`PARAMETERS_MATTER`. If not, the
+    parameters at their stated values are consistent with the fit and its sizes stand; if so,
+    its effects are refitted with the parameters beside them (:func:`joint_fit`)."""
+    rest = spread.whitened(r)
+    m = spread.effective_parameters()
+    dof = r.size - m - k
+    s2 = float(np.clip(rest / dof, NOISE_FLOOR, 1.0)) if dof > 1 else 1.0
+    return bool((float(r @ r) - rest) / s2 > m + PARAMETERS_MATTER)
 
 
 def noise_scale(fits: Sequence[FitResult], spread: ParameterSpread) -> float:
