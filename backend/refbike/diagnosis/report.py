@@ -16,6 +16,19 @@ or the best model is made of parameter errors only, each within
 :data:`~refbike.diagnosis.prior.IMPLAUSIBLE_SIGMAS` of its stated value. The sentence of that verdict names the parameters whose uncertainty could account
 for what was seen and whose re-measurement would shrink the predicted spread most.
 
+Where the parameter spread explains significantly more of what the search's winner leaves
+(:func:`~refbike.diagnosis.uncertainty.parameters_matter`: the bicycle's parameters are off,
+within their uncertainty or not), the candidate effects (the winner's, then the best single
+effects) are refitted with every uncertain parameter beside them under its prior
+(:func:`~refbike.diagnosis.uncertainty.joint_fit`): a search fit holds the parameters at their
+stated values, so what they do leaks into the effect's size or into another effect. Those joint
+fits then decide: an effect is named when its joint fit beats the null by
+:data:`SIGNIFICANT_BIC` (:func:`~refbike.diagnosis.uncertainty.joint_margin`, chi-square
+tempered by the noise scale the best model leaves), sized by that fit, and the report's ranking
+leads with the joint fits (``parameters_within_uncertainty`` beside their effects); when none
+does, the verdict is ``within_parameter_uncertainty``. The held-out checks stay those of the
+search's winner.
+
 With a stated uncertainty the report adds ``parameter_uncertainty`` (see
 :func:`_uncertainty_block`), the mismatch statements ``parameter_spread`` and
 ``z_with_uncertainty``, and each parameter error of the ranking ``sigmas`` and ``implausible``
