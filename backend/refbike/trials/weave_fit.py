@@ -193,6 +193,19 @@ def _shape_reasons(p: NDArray[np.float64], r2: float, duration: float, noise: fl
     return reasons
 
 
+def _checked_samples(t: ArrayLike, q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``t`` (s) and ``q`` as flat float arrays, or ValueError naming what is wrong with them."""
+    t = np.asarray(t, dtype=float).ravel()
+    q = np.asarray(q, dtype=float).ravel()
+    if t.shape != q.shape:
+        raise ValueError(f"t and q differ in length ({t.size} vs {q.size})")
+    if t.size < 10:
+        raise ValueError(f"need at least 10 samples for a weave fit, got {t.size}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+        raise ValueError("t and q must be finite")
+    return t, q
+
+
 def fit_weave(t: ArrayLike, q: ArrayLike, *, method: str = "default",
               p0: Sequence[float] | None = None) -> WeaveFit:
     """Identify the weave eigenvalue from a lean-rate impulse response.
@@ -221,14 +234,7 @@ def fit_weave(t: ArrayLike, q: ArrayLike, *, method: str = "default",
     """
     if method not in METHODS:
         raise ValueError(f"method: must be one of {METHODS}, got {method!r}")
-    t = np.asarray(t, dtype=float).ravel()
-    q = np.asarray(q, dtype=float).ravel()
-    if t.shape != q.shape:
-        raise ValueError(f"t and q differ in length ({t.size} vs {q.size})")
-    if t.size < 10:
-        raise ValueError(f"need at least 10 samples for a weave fit, got {t.size}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
-        raise ValueError("t and q must be finite")
+    t, q = _checked_samples(t, q)
     t = t - t[0]
     n = t.size
     start = np.asarray(p0 if p0 is not None else (THESIS_P0 if method == "thesis" else _initial_guess(t, q)), dtype=float)
@@ -361,14 +367,7 @@ def fit_model_weave(t: ArrayLike, q: ArrayLike, p0: Sequence[float]) -> ModelWea
     ValueError
         On malformed input, as :func:`fit_weave`.
     """
-    t = np.asarray(t, dtype=float).ravel()
-    q = np.asarray(q, dtype=float).ravel()
-    if t.shape != q.shape:
-        raise ValueError(f"t and q differ in length ({t.size} vs {q.size})")
-    if t.size < 10:
-        raise ValueError(f"need at least 10 samples for a weave fit, got {t.size}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
-        raise ValueError("t and q must be finite")
+    t, q = _checked_samples(t, q)
     start = np.asarray(p0, dtype=float)
     if start.shape != (5,):
         raise ValueError("p0 must hold 5 values (sigma, omega, c1, c2, c3)")
