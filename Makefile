@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: serve test test-fast test-slow services lint install bench clean pins stack
+.PHONY: serve test test-fast test-slow services lint install bench clean pins stack durations
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -36,6 +36,11 @@ test-fast: $(STAMP) services
 
 test-slow: $(STAMP) services
 	$(PYTEST) -m slow
+
+# the last run's test durations (.pytest_cache) into tests/durations.json, the order a fresh clone
+# hands the groups out in (tests/conftest.py); run after a quiet `make test`
+durations:
+	$(BIN)/python -c "import json, pathlib; d = json.loads(pathlib.Path('.pytest_cache/v/refbike/durations').read_text()); pathlib.Path('tests/durations.json').write_text(json.dumps({k: round(v, 2) for k, v in sorted(d.items())}, indent=0) + chr(10))"
 
 # scripts/stack-smoke.sh (the compose services natively, minutes): selected only by -m stack
 stack: $(STAMP) services

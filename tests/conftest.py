@@ -9,11 +9,14 @@ tests, the migrated databases) are built once per worker that needs them.
 The groups are handed out longest first (``--no-loadscope-reorder`` keeps this order): each
 idle worker takes the next, so the last to start are short and the workers finish together. A
 group's length is the sum of its tests' durations in the last run (the pytest cache,
-``.pytest_cache``); a test never timed counts ``slow`` > browser > other (``_UNTIMED_S``).
+``.pytest_cache``), else in ``tests/durations.json`` (a quiet run's, committed: a fresh clone, as in
+CI, orders by it; ``make durations`` rewrites it from the cache); a test timed in neither counts
+``slow`` > browser > other (``_UNTIMED_S``).
 """
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -36,6 +39,8 @@ BENCHMARK_VALUES = dict(
 
 #: pytest cache key of the last run's durations (setup + call + teardown, s, by test id)
 _DURATIONS_KEY = "refbike/durations"
+#: the committed durations, for a checkout without a cache (tests ordered by them only)
+_COMMITTED_DURATIONS = Path(__file__).with_name("durations.json")
 #: a test not in the cache: slow, browser, any other (s)
 _UNTIMED_S = {"slow": 30.0, "browser": 8.0, "other": 0.3}
 
@@ -83,6 +88,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     # longest group first; a group's tests keep their order (every worker sorts the same way)
     cache = getattr(config, "cache", None)  # None under -p no:cacheprovider
     last: dict[str, float] = cache.get(_DURATIONS_KEY, {}) if cache else {}
+    if not last and _COMMITTED_DURATIONS.exists():
+        last = json.loads(_COMMITTED_DURATIONS.read_text())
     unit = {item.nodeid: _group(item) or item.nodeid for item in items}
     length: dict[str, float] = {}
     for item in items:
