@@ -11,7 +11,6 @@ keeps a fit cheap and still like for like.
 
 from __future__ import annotations
 
-import math
 import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -23,7 +22,7 @@ from numpy.typing import NDArray
 from refbike.dynamics.controllers import Controller
 from refbike.dynamics.modes import eigen_sweep
 from refbike.dynamics.parameters import ParameterSet
-from refbike.trials.frequency_response import sine_design  # the recordings' sine-fit design matrix
+from refbike.trials.frequency_response import gain_phase, sine_design  # the recordings' sine fit
 from refbike.trials.weave_fit import TOO_UNCERTAIN, fit_model_weave, fit_weave
 
 from .discrete import discrete_bode, discrete_weave, forced_response, free_response, lean_rate_rows, observed_start, sampled_loop
@@ -389,12 +388,7 @@ def _window_responses(rows: NDArray[np.float64], u: NDArray[np.float64], y: NDAr
     :func:`_sine_rows`); -inf dB where an output has no component at the frequency."""
     weights = rows @ np.vstack([u, y]).T  # (2, 1 + outputs): cosine and sine weight per signal
     pu = complex(weights[0, 0], -weights[1, 0])
-    out = []
-    for k in range(1, weights.shape[1]):
-        h = complex(weights[0, k], -weights[1, k]) / pu
-        gain = abs(h)
-        out.append((20 * math.log10(gain) if gain > 0 else -math.inf, math.degrees(math.atan2(h.imag, h.real))))
-    return out
+    return [gain_phase(complex(weights[0, k], -weights[1, k]) / pu) for k in range(1, weights.shape[1])]
 
 
 def _stacked_predictions(setting: Setting, model: Model, obs: Observations, ctl: str,

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize
 
-__all__ = ["ResponsePoint", "identify_frequency", "sine_fit_response", "fft_response", "sine_amplitude", "sine_design"]
+__all__ = ["ResponsePoint", "identify_frequency", "sine_fit_response", "fft_response", "sine_amplitude", "sine_design", "gain_phase"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,12 @@ def sine_design(t: NDArray[np.float64], f: float) -> NDArray[np.float64]:
     w = 2 * math.pi * f
     tc = t - t.mean()
     return np.column_stack([np.ones_like(t), tc, np.cos(w * t), np.sin(w * t)])
+
+
+def gain_phase(h: complex) -> tuple[float, float]:
+    """Gain (dB; -inf for 0) and phase (deg, in (-180, 180]) of a complex frequency response ``h``."""
+    gain = abs(h)
+    return (20 * math.log10(gain) if gain > 0 else -math.inf), math.degrees(math.atan2(h.imag, h.real))
 
 
 def sine_amplitude(t: ArrayLike, y: ArrayLike, frequency_hz: float) -> tuple[complex, NDArray[np.float64], float]:
@@ -148,8 +154,9 @@ def sine_fit_response(t: ArrayLike, u: ArrayLike, y: ArrayLike, frequency_hz: fl
     rel_u = math.sqrt(max(np.trace(cu), 0) / 2) / abs(pu)
     rel_y = math.sqrt(max(np.trace(cy), 0) / 2) / abs(py) if abs(py) > 0 else math.inf
     rel = math.hypot(rel_u, rel_y)
-    return ResponsePoint(frequency_hz=float(frequency_hz), gain=gain, gain_db=20 * math.log10(gain) if gain > 0 else -math.inf,
-                         gain_db_std=20 / math.log(10) * rel, phase_deg=math.degrees(math.atan2(h.imag, h.real)),
+    gain_db, phase_deg = gain_phase(h)
+    return ResponsePoint(frequency_hz=float(frequency_hz), gain=gain, gain_db=gain_db,
+                         gain_db_std=20 / math.log(10) * rel, phase_deg=phase_deg,
                          phase_deg_std=math.degrees(rel), coherence=float(r2), method="sine_fit")
 
 
