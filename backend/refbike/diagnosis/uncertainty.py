@@ -36,7 +36,7 @@ Numerics only: no I/O.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -231,6 +231,20 @@ def uncertainty_null(setting: Setting, obs: Observations, nominal: FitResult, sp
     return null_fit(setting, obs, nominal, spread, use_speed, null_start(setting, obs, nominal, spread, use_speed, starts))
 
 
+def _map_cost(setting: Setting, obs: Observations, hyp: Hypothesis, bias: NDArray[np.complex128] | None,
+              use_speed: bool) -> Callable[[NDArray[np.float64]], float]:
+    """``x -> chi2 + prior`` of ``hyp`` at ``x`` (the MAP criterion the fits minimise), with the
+    estimator bias ``bias``: what picks a fit's start among candidates."""
+    plant = setting.nominal
+    terms = prior_terms(plant, hyp)
+
+    def cost(x: NDArray[np.float64]) -> float:
+        r = residuals(obs, predict(setting, hyp.model(x), obs, bias), use_speed)
+        return robust_chi2(r) + robust_chi2(prior_rows(plant, terms, x))
+
+    return cost
+
+
 def null_start(setting: Setting, obs: Observations, nominal: FitResult, spread: ParameterSpread, use_speed: bool,
                starts: Sequence[FitResult] = (), costs: dict[bytes, float] | None = None) -> NDArray[np.float64]:
     """The start of :func:`uncertainty_null`'s fit (SI units, one value per ``spread.names``).
@@ -258,10 +272,7 @@ def null_start(setting: Setting, obs: Observations, nominal: FitResult, spread: 
                 x[index[key]] = float(np.clip(value, lo[index[key]], hi[index[key]]))
             candidates.append(x)
 
-    def cost(x: NDArray[np.float64]) -> float:
-        r = residuals(obs, predict(setting, hyp.model(x), obs, bias), use_speed)
-        return robust_chi2(r) + robust_chi2(prior_rows(plant, prior_terms(plant, hyp), x))
-
+    cost = _map_cost(setting, obs, hyp, bias, use_speed)
     memo = {} if costs is None else costs
 
     def memo_cost(x: NDArray[np.float64]) -> float:
@@ -366,12 +377,7 @@ def joint_fit(setting: Setting, obs: Observations, spread: ParameterSpread, use_
     d = spread.linear_map(r_eff)
     linear = np.clip(np.array([plant[n] + d[j] * spread.sigma[j] for j, n in enumerate(spread.names)]), lo, hi)
     from_null = np.array([null.values[n] for n in spread.names])
-    terms = prior_terms(plant, hyp)
-
-    def cost(x: NDArray[np.float64]) -> float:
-        r = residuals(obs, predict(setting, hyp.model(x), obs, bias), use_speed)
-        return robust_chi2(r) + robust_chi2(prior_rows(plant, terms, x))
-
+    cost = _map_cost(setting, obs, hyp, bias, use_speed)
     starts = [np.concatenate([x_eff, linear]), np.concatenate([x_eff, from_null])]
     neutral = [EFFECT_TYPES[c.effect].NEUTRAL.get(key) for c in effects for key in c.keys]
     if all(v is not None for v in neutral):  # the null itself, so the joint fit is never worse than it
@@ -412,9 +418,14 @@ def parameters_matter(spread: ParameterSpread, r: NDArray[np.float64], k: int) -
     its effects are refitted with the parameters beside them (:func:`joint_fit`)."""
     rest = spread.whitened(r)
     m = spread.effective_parameters()
-    dof = r.size - m - k
-    s2 = float(np.clip(rest / dof, NOISE_FLOOR, 1.0)) if dof > 1 else 1.0
+    s2 = _per_dof(rest, r.size - m - k)
     return bool((float(r @ r) - rest) / s2 > m + PARAMETERS_MATTER)
+
+
+def _per_dof(chi2: float, dof: float) -> float:
+    """``chi2 / dof`` clipped to [:data:`NOISE_FLOOR`, 1] (1 when ``dof <= 1``): the noise scale
+    by which chi-square differences are tempered (see :func:`noise_scale`)."""
+    return float(np.clip(chi2 / dof, NOISE_FLOOR, 1.0)) if dof > 1 else 1.0
 
 
 def noise_scale(fits: Sequence[FitResult], spread: ParameterSpread) -> float:
@@ -429,10 +440,7 @@ def noise_scale(fits: Sequence[FitResult], spread: ParameterSpread) -> float:
     and nothing is rescaled (the thesis recordings: per degree of freedom in the tens).
     """
     best = min(fits, key=lambda f: f.chi2)
-    dof = best.n_obs - spread.effective_parameters() - best.extra.get("k_effects", 0)
-    if dof <= 1:
-        return 1.0
-    return float(np.clip(best.chi2 / dof, NOISE_FLOOR, 1.0))
+    return _per_dof(best.chi2, best.n_obs - spread.effective_parameters() - best.extra.get("k_effects", 0))
 
 
 def joint_margin(null: UncertaintyNull, fit: FitResult, s2: float) -> float:
