@@ -67,6 +67,7 @@ from .uncertainty import (
     describe_value,
     effect_components,
     joint_criterion,
+    joint_effects,
     joint_fit,
     joint_margin,
     noise_scale,
@@ -312,7 +313,7 @@ def _margins(runner: FitRunner, nominal: FitResult, spread: ParameterSpread, use
         return null
     best = max(joint, key=_margin)
     if _margin(best) >= SIGNIFICANT_BIC:
-        x0 = best.x[Hypothesis(best.hypothesis.components[:best.extra["n_effects"]]).n_parameters:]
+        x0 = best.x[joint_effects(best).n_parameters:]
         alt, = runner.map(null_fit, [(nominal, spread, use_speed, np.asarray(x0, dtype=float), best.extra.get("bias"))],
                           ["refitting the plant's parameters within their uncertainty from the best joint fit"], (0.99, 0.99))
         if alt.criterion < null.criterion:
@@ -366,10 +367,9 @@ def _joint_entry(setting: Setting, f: FitResult, nominal: FitResult) -> dict[str
     """A ranking entry of a joint fit: its effects (sized net of the parameter spread) as the
     contract's list, the uncertain parameters fitted beside them apart (``parameters_within_uncertainty``:
     value and signed sigmas), ``delta_bic`` its criterion against the nominal model's BIC."""
-    n = f.extra["n_effects"]
+    effects = joint_effects(f)
+    n, k = len(effects.components), effects.n_parameters
     comps = f.hypothesis.components
-    effects = Hypothesis(comps[:n])
-    k = effects.n_parameters
     bare = FitResult(effects, f.x[:k], f.ci95[:k], f.chi2, joint_criterion(f), f.errors, f.prediction, f.feasible, f.n_obs)
     values = {c.keys[0]: float(v) for c, v in zip(comps[n:], f.x[k:])}
     sigmas = {name: float(sigmas_from_stated(setting.nominal, name, v) or 0.0) for name, v in values.items()}
@@ -539,7 +539,7 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
     if best_joint is not None and joint is not None and verdict == "ambiguous":
         first, second = best_joint, _joint_runner_up(best_joint, joint)
         if second is not None:
-            second_label = Hypothesis(second.hypothesis.components[:second.extra["n_effects"]]).label
+            second_label = joint_effects(second).label
     report: dict[str, Any] = {
         "verdict": verdict,
         "mismatch": mismatch,
@@ -553,7 +553,7 @@ def _diagnose(runner: FitRunner, setting: Setting, obs: Observations, experiment
     if spread is not None and null is not None:
         report["parameter_uncertainty"] = _uncertainty_block(setting, spread, null, checks or [], winner, nominal, verdict)
         report["parameter_uncertainty"]["joint"] = [
-            {"label": Hypothesis(f.hypothesis.components[:f.extra["n_effects"]]).label,
+            {"label": joint_effects(f).label,
              "delta_bic_vs_null": float(joint_criterion(f) - null.criterion), "margin": _margin(f)}
             for f in sorted(joint or [], key=_margin, reverse=True)]
         if verdict == "within_parameter_uncertainty":

@@ -53,7 +53,7 @@ from .prior import IMPLAUSIBLE_SIGMAS, sigmas_from_stated, stated_sigma, symmetr
 
 __all__ = ["ParameterSpread", "UncertaintyNull", "parameter_spread", "uncertainty_null", "null_start", "null_fit", "component_checks",
            "spread_shares", "null_sentence", "describe_value", "WITHIN_CRITERION", "NULL_MAX_NFEV", "effect_components",
-           "joint_fit", "joint_criterion", "joint_margin", "noise_scale", "parameters_matter", "N_JOINT", "JOINT_BIC_WINDOW", "NOISE_FLOOR"]
+           "joint_fit", "joint_effects", "joint_criterion", "joint_margin", "noise_scale", "parameters_matter", "N_JOINT", "JOINT_BIC_WINDOW", "NOISE_FLOOR"]
 
 #: a component whose signature leaves less than this (chi-square units) beyond the parameter
 #: spread could be the plant's parameters within their stated uncertainty (the search's
@@ -314,6 +314,12 @@ def effect_components(hypothesis: Hypothesis, spread: ParameterSpread) -> tuple[
     """The components of ``hypothesis`` that are not errors of an uncertain parameter (those the
     joint fit frees anyway, under their priors): the effects a finding proposes."""
     return tuple(c for c in hypothesis.components if not (c.effect == "parameter_error" and c.keys[0] in spread.names))
+
+
+def joint_effects(fit: FitResult) -> Hypothesis:
+    """The effects of a :func:`joint_fit` (its leading components, without the uncertain
+    parameters fitted beside them); their values are ``fit.x[:joint_effects(fit).n_parameters]``."""
+    return Hypothesis(fit.hypothesis.components[:fit.extra["n_effects"]])
 
 
 def joint_criterion(fit: FitResult) -> float:
