@@ -58,7 +58,6 @@ class DaskRunner:
 
     def map(self, fn: Task, tasks: Sequence[tuple[Any, ...]], labels: Sequence[str],
             span: tuple[float, float]) -> list[Any]:
-        from distributed import wait
 
         if not tasks:
             return []
@@ -72,12 +71,7 @@ class DaskRunner:
         lo, hi = span
         try:
             while pending:
-                try:
-                    with self.client.as_current():  # wait() takes the default client: in a job worker running
-                        # a diagnosis beside a study that is the other thread's, on another event loop
-                        done, pending = wait(pending, timeout=self._poll, return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    done = set()
+                done, pending = self._wait(pending)
                 done_list = list(done)
                 for fut, value in zip(done_list, self.client.gather(done_list)):  # re-raises a task's exception
                     results[index[fut.key]] = value
@@ -90,6 +84,19 @@ class DaskRunner:
             self.client.cancel(list(pending))
             raise
         return results
+
+    def _wait(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
+        """``(done, pending)`` of ``futures`` after at most one poll interval (at least one done,
+        unless the interval passed)."""
+        from distributed import wait
+
+        try:
+            with self.client.as_current():  # wait() takes the default client: in a job worker running
+                # a diagnosis beside a study that is the other thread's, on another event loop
+                done, pending = wait(futures, timeout=self._poll, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return set(), set(futures)
+        return set(done), set(pending)
 
     def submit(self, fn: Task, task: tuple[Any, ...]) -> Pending:
         # ahead of every fit of the stages that follow: it is the long one they overlap with
@@ -109,17 +116,12 @@ class _Submitted:
         self._runner, self._future = runner, future
 
     def result(self) -> Any:
-        from distributed import wait
 
         try:
             while not self._future.done():
                 if self._runner._cancelled is not None and self._runner._cancelled():
                     raise Cancelled("diagnosis cancelled")
-                try:
-                    with self._runner.client.as_current():
-                        wait([self._future], timeout=self._runner._poll)
-                except TimeoutError:
-                    pass
+                self._runner._wait({self._future})
             return self._future.result()
         except BaseException:
             self.cancel()
