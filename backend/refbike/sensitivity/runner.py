@@ -143,8 +143,8 @@ class _Shared:
 
     def __init__(self, n_workers: int) -> None:
         self.n_workers = n_workers
-        self._ctx = open_client(None, n_workers)
-        self.client = self._ctx.__enter__()
+        self._stack = contextlib.ExitStack()
+        self.client = self._stack.enter_context(open_client(None, n_workers))
         self.users = 0
         self.timer: threading.Timer | None = None
 
@@ -156,7 +156,7 @@ class _Shared:
             self.timer.cancel()
             self.timer = None
         with contextlib.suppress(Exception):  # a cluster that died on its own closes with errors
-            self._ctx.__exit__(None, None, None)
+            self._stack.close()
 
 
 _SHARED: dict[int, _Shared] = {}
@@ -195,9 +195,7 @@ def shared_client(address: str | None = None, n_workers: int = 2, idle_s: float 
         with open_client(address, n_workers) as client:
             yield client
         return
-    if n_workers < 1:
-        raise ValueError(f"n_workers: must be at least 1, got {n_workers}")
-    with _SHARED_LOCK:
+    with _SHARED_LOCK:  # open_client refuses n_workers < 1
         entry = _SHARED.get(n_workers)
         if entry is not None and not entry.alive():
             del _SHARED[n_workers]
