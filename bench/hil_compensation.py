@@ -20,7 +20,7 @@ import json
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -197,8 +197,6 @@ def debiased_fits(manifest: Path, design: ModelMatching, controller: Any, model:
     each speed carries what is left of it at that speed's mean steer-rate amplitude (as a
     Coulomb friction of the same describing function there), not the whole friction.
     """
-    from dataclasses import replace
-
     from refbike.diagnosis.compensate import residual_coulomb
     from refbike.diagnosis.observations import collect_observations
     from refbike.diagnosis.predict import Setting, estimator_bias
@@ -213,7 +211,8 @@ def debiased_fits(manifest: Path, design: ModelMatching, controller: Any, model:
         for v in speeds:
             amp = float(np.mean([o.fork_rate_amplitude for o in obs.weave if float(o.speed) == v]))
             models[v] = replace(model, coulomb=residual_coulomb(model, compensation, amp))
-    biases = {id(m): estimator_bias(setting, m, obs)[: len(obs.weave)] for m in {id(m): m for m in models.values()}.values()}
+    distinct = {id(m): m for m in models.values()}  # one model for every speed without a tanh term: one bias
+    biases = {key: estimator_bias(setting, m, obs)[: len(obs.weave)] for key, m in distinct.items()}
     out: dict[float, list[complex]] = {}
     for k, o in enumerate(obs.weave):
         b = biases[id(models[float(o.speed)])][k]
